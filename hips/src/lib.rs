@@ -1,0 +1,11 @@
+//! # hips — Hybrid Image Plane/Stereo manipulation
+//!
+//! The core of the HIPS stack (Robinson, Baumgartner, Nickels, Litwin 2007): camera models,
+//! their estimation from (nominal forward kinematics, observed pixel) pairs, stereo
+//! triangulation, target frames, kinematics, the move planner, and the HIPS loop written once
+//! over the small traits of [`hardware`].
+//!
+//! This crate depends on no hardware crate; see `docs/architecture.md`.
+//! Conventions (frames, units, pixels) are in `docs/conventions.md`.
+
+pub mod hardware;
