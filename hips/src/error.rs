@@ -1,0 +1,20 @@
+//! The one error type of the `hips` crate.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in the HIPS core. Each variant carries the values that explain
+/// the failure. Modules add their variants here.
+#[derive(Debug, Error)]
+pub enum HipsError {
+    /// A value that must be finite was NaN or infinite.
+    #[error("{what} is not finite ({value})")]
+    NotFinite {
+        /// Where the value came from (field, parameter, sample index).
+        what: String,
+        /// The offending value.
+        value: f64,
+    },
+}
+
+/// Result alias of the `hips` crate.
+pub type Result<T, E = HipsError> = std::result::Result<T, E>;
