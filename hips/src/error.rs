@@ -14,6 +14,12 @@ pub enum HipsError {
         /// The offending value.
         value: f64,
     },
+    /// A camera model that cannot be used as given.
+    #[error("invalid camera model: {reason}")]
+    InvalidModel {
+        /// What is wrong with it.
+        reason: String,
+    },
 }
 
 /// Result alias of the `hips` crate.

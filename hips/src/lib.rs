@@ -8,6 +8,7 @@
 //! This crate depends on no hardware crate; see `docs/architecture.md`.
 //! Conventions (frames, units, pixels) are in `docs/conventions.md`.
 
+pub mod camera;
 pub mod error;
 pub mod hardware;
 
