@@ -3,6 +3,8 @@
 use clap::{Parser, Subcommand};
 
 mod cmd;
+#[allow(dead_code)] // used by calibrate/move/demo, which land next
+mod rig;
 
 /// HIPS: place a lab arm's tool to a millimetre with two USB cameras.
 #[derive(Debug, Parser)]

@@ -1,0 +1,390 @@
+//! The rig file: one TOML file that describes a whole rig (arm, cameras, fiducial, HIPS
+//! settings, safety). A person types it, so lengths are in mm and angles in degrees, with the
+//! unit in every field name; everything is converted to SI (m, rad, s) on load.
+//!
+//! Every field has a default (see [`Rig::default`] and `rigs/mock.toml`, which lists them all
+//! with their units). A wrong file is an error that names the file, the field, the value and
+//! what is allowed.
+
+mod validate;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+pub use validate::RigError;
+
+/// A whole rig.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Rig {
+    /// A name for reports and run folders.
+    pub name: String,
+    /// The arm.
+    pub arm: ArmSection,
+    /// The stereo cameras.
+    pub cameras: CameraSection,
+    /// The end-effector fiducial.
+    pub fiducial: FiducialSection,
+    /// HIPS settings.
+    pub hips: HipsSection,
+    /// Safety limits.
+    pub safety: SafetySection,
+    /// The simulated rig, used when a driver is `mock`.
+    pub mock: MockSection,
+}
+
+/// Which arm driver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ArmDriver {
+    /// The simulated arm of `mock_hw`.
+    #[default]
+    Mock,
+    /// Dynamixel protocol 2.0 servos on a serial port.
+    Dynamixel,
+}
+
+/// The arm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmSection {
+    /// `mock` or `dynamixel`.
+    pub driver: ArmDriver,
+    /// Kinematics: a preset name (`paper-arm`, `openmanipulator-x`) or a path to a chain
+    /// `.toml` or a `.urdf` file, relative to the rig file.
+    pub kinematics: String,
+    /// URDF only: base and tip links.
+    pub urdf_base_link: Option<String>,
+    /// URDF only: the tip link.
+    pub urdf_tip_link: Option<String>,
+    /// Serial port of the servo bus (dynamixel).
+    pub port: String,
+    /// Baud rate of the servo bus.
+    pub baud: u32,
+    /// One entry per joint, in chain order (dynamixel).
+    pub joints: Vec<JointSection>,
+    /// A move must arrive within this tolerance (deg).
+    pub arrive_tolerance_deg: f64,
+    /// A move that has not arrived after this long is an error (ms).
+    pub move_timeout_ms: u64,
+    /// Profile velocity written to the servos (deg/s); 0 leaves the servo's own value.
+    pub profile_velocity_deg_s: f64,
+    /// Profile acceleration written to the servos (deg/s²); 0 leaves the servo's own value.
+    pub profile_acceleration_deg_s2: f64,
+}
+
+impl Default for ArmSection {
+    fn default() -> Self {
+        Self {
+            driver: ArmDriver::Mock,
+            kinematics: "paper-arm".into(),
+            urdf_base_link: None,
+            urdf_tip_link: None,
+            port: "/dev/ttyUSB0".into(),
+            baud: 1_000_000,
+            joints: Vec::new(),
+            arrive_tolerance_deg: 0.5,
+            move_timeout_ms: 5000,
+            profile_velocity_deg_s: 30.0,
+            profile_acceleration_deg_s2: 60.0,
+        }
+    }
+}
+
+/// One servo joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct JointSection {
+    /// Servo id on the bus (0–252).
+    pub id: u8,
+    /// Servo model, e.g. `xm430-w350`, `xl430-w250`, `xl330-m288`.
+    pub model: String,
+    /// +1 when the servo's positive direction is the joint's, −1 otherwise.
+    pub direction: i8,
+    /// Servo position (deg, from the servo's zero) at which the joint angle is zero.
+    pub zero_offset_deg: f64,
+    /// Lower joint limit (deg).
+    pub min_deg: f64,
+    /// Upper joint limit (deg).
+    pub max_deg: f64,
+    /// Also write the limits into the servo's own position-limit registers.
+    pub write_servo_limits: bool,
+}
+
+impl Default for JointSection {
+    fn default() -> Self {
+        Self {
+            id: 1,
+            model: "xm430-w350".into(),
+            direction: 1,
+            zero_offset_deg: 180.0,
+            min_deg: -90.0,
+            max_deg: 90.0,
+            write_servo_limits: false,
+        }
+    }
+}
+
+/// Which camera driver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum CameraDriver {
+    /// The rendering cameras of `mock_hw`.
+    #[default]
+    Mock,
+    /// Two V4L2 USB cameras.
+    V4l2,
+    /// A recorded folder of pairs.
+    Replay,
+}
+
+/// The stereo cameras.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraSection {
+    /// `mock`, `v4l2` or `replay`.
+    pub driver: CameraDriver,
+    /// Nominal model of the left camera (`.cahvor`/`.cahvore`), relative to the rig file.
+    pub left_model: String,
+    /// Nominal model of the right camera.
+    pub right_model: String,
+    /// Length unit of the model files' C and E, in mm (1000 for metres, 10 for cm).
+    pub model_unit_mm: f64,
+    /// V4L2 device of the left camera (`/dev/video0`, `/dev/v4l/by-id/…`).
+    pub left_device: String,
+    /// V4L2 device of the right camera.
+    pub right_device: String,
+    /// Pixel format: `mjpeg`, `yuyv` or `grey`.
+    pub format: String,
+    /// Image width (px).
+    pub width: u32,
+    /// Image height (px).
+    pub height: u32,
+    /// Frame rate (frames/s).
+    pub fps: u32,
+    /// Manual exposure in the device's units (100 µs for UVC); 0 leaves auto exposure.
+    pub exposure: i64,
+    /// Manual gain in the device's units; negative leaves it.
+    pub gain: i64,
+    /// Largest timestamp difference within a pair (ms).
+    pub max_skew_ms: u64,
+    /// A camera that delivers no frame for this long is an error (ms).
+    pub timeout_ms: u64,
+    /// Replay folder (replay driver), relative to the rig file.
+    pub replay_dir: String,
+}
+
+impl Default for CameraSection {
+    fn default() -> Self {
+        Self {
+            driver: CameraDriver::Mock,
+            left_model: "../models/paper-left.cahvor".into(),
+            right_model: "../models/paper-right.cahvor".into(),
+            model_unit_mm: 1000.0,
+            left_device: "/dev/video0".into(),
+            right_device: "/dev/video2".into(),
+            format: "mjpeg".into(),
+            width: 640,
+            height: 480,
+            fps: 30,
+            exposure: 0,
+            gain: -1,
+            max_skew_ms: 20,
+            timeout_ms: 2000,
+            replay_dir: String::new(),
+        }
+    }
+}
+
+/// What fiducial the arm carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum FiducialKind {
+    /// An AprilTag.
+    #[default]
+    Apriltag,
+    /// A dark disc on a light plate (or a bright LED with `blob_polarity = "bright"`).
+    Blob,
+}
+
+/// The end-effector fiducial.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FiducialSection {
+    /// `apriltag` or `blob`.
+    pub kind: FiducialKind,
+    /// AprilTag family.
+    pub family: String,
+    /// AprilTag id to follow.
+    pub id: u32,
+    /// Side of the tag's black square (mm), or the disc's diameter.
+    pub size_mm: f64,
+    /// Offset of the fiducial centre from the flange, in the flange frame (mm).
+    pub offset_mm: [f64; 3],
+    /// Blob polarity: `dark` (disc on light plate) or `bright` (LED).
+    pub blob_polarity: String,
+    /// Reject tag detections with a decision margin below this.
+    pub min_margin: f64,
+}
+
+impl Default for FiducialSection {
+    fn default() -> Self {
+        Self {
+            kind: FiducialKind::Apriltag,
+            family: "tag36h11".into(),
+            id: 0,
+            size_mm: 40.0,
+            offset_mm: [0.0; 3],
+            blob_polarity: "dark".into(),
+            min_margin: 30.0,
+        }
+    }
+}
+
+/// HIPS settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HipsSection {
+    /// Number of preplan poses (the paper: 40–50).
+    pub preplan_poses: usize,
+    /// Number of transition steps of an On-Line approach (the paper: 20).
+    pub transition_steps: usize,
+    /// Start of the approach, from the target along the approach direction (mm).
+    pub approach_distance_mm: f64,
+    /// Weight policy of transition samples: `linear` (paper), `constant`, `exponential`.
+    pub weight_policy: String,
+    /// What is fitted: `all`, `extrinsics`, `linear`.
+    pub fit: String,
+    /// Pixel noise assumed for predictions (px).
+    pub pixel_sigma_px: f64,
+    /// Largest joint step of one move of the approach (deg).
+    pub max_joint_step_deg: f64,
+}
+
+impl Default for HipsSection {
+    fn default() -> Self {
+        Self {
+            preplan_poses: 40,
+            transition_steps: 20,
+            approach_distance_mm: 100.0,
+            weight_policy: "linear".into(),
+            fit: "all".into(),
+            pixel_sigma_px: 0.5,
+            max_joint_step_deg: 10.0,
+        }
+    }
+}
+
+/// Safety limits. A command outside them is refused before anything is sent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetySection {
+    /// Lower corner of the allowed tool workspace in the arm frame (mm).
+    pub workspace_min_mm: [f64; 3],
+    /// Upper corner of the allowed tool workspace (mm).
+    pub workspace_max_mm: [f64; 3],
+    /// Largest joint speed (deg/s).
+    pub max_joint_speed_deg_s: f64,
+    /// Turn torque off when the command ends. Only safe when the arm cannot fall.
+    pub torque_off_on_exit: bool,
+}
+
+impl Default for SafetySection {
+    fn default() -> Self {
+        Self {
+            workspace_min_mm: [-800.0, -800.0, -800.0],
+            workspace_max_mm: [800.0, 800.0, 800.0],
+            max_joint_speed_deg_s: 60.0,
+            torque_off_on_exit: false,
+        }
+    }
+}
+
+/// The simulated rig (used by the `mock` drivers).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MockSection {
+    /// Seed of all simulated noise.
+    pub seed: u64,
+    /// Error of each link length of the truth arm against the nominal one (mm).
+    pub link_error_mm: Vec<f64>,
+    /// Error of each joint zero of the truth arm (deg).
+    pub joint_offset_error_deg: Vec<f64>,
+    /// Backlash of each joint: the width of the dead band (deg).
+    pub backlash_deg: Vec<f64>,
+    /// Encoder counts per turn.
+    pub encoder_counts: u32,
+    /// Truth cameras rotated about their vertical axis against the nominal models (deg).
+    pub camera_drift_deg: f64,
+    /// Truth cameras moved against the nominal models (mm).
+    pub camera_drift_mm: f64,
+    /// Pixel noise of the rendered images (grey levels, σ).
+    pub image_noise: f64,
+    /// Use the oracle (projected points + noise) instead of rendered images.
+    pub oracle: bool,
+}
+
+impl Default for MockSection {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            link_error_mm: vec![10.0, 6.0, 5.0],
+            joint_offset_error_deg: Vec::new(),
+            backlash_deg: vec![0.25; 4],
+            encoder_counts: 4096,
+            camera_drift_deg: 1.0,
+            camera_drift_mm: 5.0,
+            image_noise: 2.0,
+            oracle: false,
+        }
+    }
+}
+
+/// A loaded rig, with the folder its relative paths are resolved against.
+#[derive(Debug, Clone)]
+pub struct LoadedRig {
+    /// The rig.
+    pub rig: Rig,
+    /// The file it came from (`None` for the built-in mock rig).
+    pub path: Option<PathBuf>,
+}
+
+impl LoadedRig {
+    /// Resolve a path written in the rig file against the rig file's folder.
+    pub fn resolve(&self, p: &str) -> PathBuf {
+        let p = Path::new(p);
+        if p.is_absolute() {
+            return p.to_path_buf();
+        }
+        match self.path.as_ref().and_then(|f| f.parent()) {
+            Some(dir) => dir.join(p),
+            None => Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../rigs")
+                .join(p),
+        }
+    }
+}
+
+/// Read and validate a rig file.
+pub fn load(path: &Path) -> Result<LoadedRig, RigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| RigError::Read {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let rig = parse(&text, &path.display().to_string())?;
+    Ok(LoadedRig {
+        rig,
+        path: Some(path.to_path_buf()),
+    })
+}
+
+/// Parse and validate rig text; `origin` names it in errors.
+pub fn parse(text: &str, origin: &str) -> Result<Rig, RigError> {
+    let rig: Rig = toml::from_str(text).map_err(|e| RigError::Syntax {
+        path: origin.to_string(),
+        message: e.to_string(),
+    })?;
+    validate::validate(&rig, origin)?;
+    Ok(rig)
+}

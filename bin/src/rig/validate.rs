@@ -1,0 +1,346 @@
+//! Checks of a parsed rig file: every value in range, named when it is not.
+
+use super::{ArmDriver, CameraDriver, Rig};
+
+/// A rig file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum RigError {
+    /// The file could not be read.
+    #[error("{path}: {source}")]
+    Read {
+        /// The rig file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// TOML syntax, an unknown field, or a value of the wrong type (the message names the
+    /// line, column and field).
+    #[error("{path}: {message}")]
+    Syntax {
+        /// The rig file.
+        path: String,
+        /// The parser's message, with line and column.
+        message: String,
+    },
+    /// A value out of its allowed range.
+    #[error("{path}: field `{field}` = {value}: {allowed}")]
+    Value {
+        /// The rig file.
+        path: String,
+        /// The dotted field name, e.g. `arm.joints[2].min_deg`.
+        field: String,
+        /// The value found.
+        value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+}
+
+struct Checker<'a> {
+    path: &'a str,
+}
+
+impl Checker<'_> {
+    fn err(&self, field: &str, value: impl ToString, allowed: &str) -> RigError {
+        RigError::Value {
+            path: self.path.to_string(),
+            field: field.to_string(),
+            value: value.to_string(),
+            allowed: allowed.to_string(),
+        }
+    }
+
+    fn finite(&self, field: &str, v: f64) -> Result<(), RigError> {
+        if v.is_finite() {
+            Ok(())
+        } else {
+            Err(self.err(field, v, "must be a finite number"))
+        }
+    }
+
+    fn range(&self, field: &str, v: f64, lo: f64, hi: f64) -> Result<(), RigError> {
+        self.finite(field, v)?;
+        if v < lo || v > hi {
+            return Err(self.err(field, v, &format!("allowed range is {lo} to {hi}")));
+        }
+        Ok(())
+    }
+
+    fn one_of(&self, field: &str, v: &str, allowed: &[&str]) -> Result<(), RigError> {
+        if allowed.contains(&v) {
+            Ok(())
+        } else {
+            Err(self.err(
+                field,
+                format!("{v:?}"),
+                &format!("allowed: {}", allowed.join(", ")),
+            ))
+        }
+    }
+}
+
+/// The baud rates X-series servos support.
+pub const DYNAMIXEL_BAUDS: &[u32] = &[
+    9600, 57_600, 115_200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000,
+];
+
+/// Check every value of a rig; `path` names the file in errors.
+pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
+    let c = Checker { path };
+    let arm = &rig.arm;
+    if arm.kinematics.trim().is_empty() {
+        return Err(c.err(
+            "arm.kinematics",
+            "\"\"",
+            "a preset name (paper-arm, openmanipulator-x) or a path to a .toml or .urdf file",
+        ));
+    }
+    c.range(
+        "arm.arrive_tolerance_deg",
+        arm.arrive_tolerance_deg,
+        0.01,
+        10.0,
+    )?;
+    c.range(
+        "arm.move_timeout_ms",
+        arm.move_timeout_ms as f64,
+        10.0,
+        600_000.0,
+    )?;
+    c.range(
+        "arm.profile_velocity_deg_s",
+        arm.profile_velocity_deg_s,
+        0.0,
+        1000.0,
+    )?;
+    c.range(
+        "arm.profile_acceleration_deg_s2",
+        arm.profile_acceleration_deg_s2,
+        0.0,
+        100_000.0,
+    )?;
+    if arm.driver == ArmDriver::Dynamixel {
+        if !DYNAMIXEL_BAUDS.contains(&arm.baud) {
+            let allowed: Vec<String> = DYNAMIXEL_BAUDS.iter().map(|b| b.to_string()).collect();
+            return Err(c.err(
+                "arm.baud",
+                arm.baud,
+                &format!("allowed: {}", allowed.join(", ")),
+            ));
+        }
+        if arm.joints.is_empty() {
+            return Err(c.err(
+                "arm.joints",
+                "[]",
+                "a dynamixel arm needs one [[arm.joints]] entry per joint",
+            ));
+        }
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for (i, j) in arm.joints.iter().enumerate() {
+        let f = |name: &str| format!("arm.joints[{i}].{name}");
+        if j.id > 252 {
+            return Err(c.err(&f("id"), j.id, "servo ids are 0 to 252"));
+        }
+        if !seen.insert(j.id) {
+            return Err(c.err(&f("id"), j.id, "each servo id may appear once"));
+        }
+        if j.direction != 1 && j.direction != -1 {
+            return Err(c.err(&f("direction"), j.direction, "1 or -1"));
+        }
+        c.range(&f("zero_offset_deg"), j.zero_offset_deg, -360.0, 360.0)?;
+        c.range(&f("min_deg"), j.min_deg, -360.0, 360.0)?;
+        c.range(&f("max_deg"), j.max_deg, -360.0, 360.0)?;
+        if j.min_deg >= j.max_deg {
+            return Err(c.err(
+                &f("min_deg"),
+                j.min_deg,
+                &format!("must be below max_deg = {}", j.max_deg),
+            ));
+        }
+    }
+
+    let cam = &rig.cameras;
+    c.range("cameras.model_unit_mm", cam.model_unit_mm, 1e-3, 1e6)?;
+    c.one_of("cameras.format", &cam.format, &["mjpeg", "yuyv", "grey"])?;
+    c.range("cameras.width", cam.width as f64, 16.0, 16384.0)?;
+    c.range("cameras.height", cam.height as f64, 16.0, 16384.0)?;
+    c.range("cameras.fps", cam.fps as f64, 1.0, 1000.0)?;
+    c.range("cameras.max_skew_ms", cam.max_skew_ms as f64, 0.0, 10_000.0)?;
+    c.range("cameras.timeout_ms", cam.timeout_ms as f64, 10.0, 600_000.0)?;
+    if cam.driver == CameraDriver::Replay && cam.replay_dir.trim().is_empty() {
+        return Err(c.err(
+            "cameras.replay_dir",
+            "\"\"",
+            "the replay driver needs the recorded folder",
+        ));
+    }
+    if cam.driver != CameraDriver::Mock {
+        for (field, v) in [
+            ("cameras.left_model", &cam.left_model),
+            ("cameras.right_model", &cam.right_model),
+        ] {
+            if v.trim().is_empty() {
+                return Err(c.err(field, "\"\"", "a .cahvor or .cahvore file"));
+            }
+        }
+    }
+
+    let fid = &rig.fiducial;
+    c.range("fiducial.size_mm", fid.size_mm, 1.0, 1000.0)?;
+    for (k, v) in fid.offset_mm.iter().enumerate() {
+        c.range(&format!("fiducial.offset_mm[{k}]"), *v, -1000.0, 1000.0)?;
+    }
+    c.one_of(
+        "fiducial.blob_polarity",
+        &fid.blob_polarity,
+        &["dark", "bright"],
+    )?;
+    c.one_of(
+        "fiducial.family",
+        &fid.family,
+        &[
+            "tag36h11",
+            "tag25h9",
+            "tag16h5",
+            "tagCircle21h7",
+            "tagCircle49h12",
+            "tagStandard41h12",
+            "tagStandard52h13",
+            "tagCustom48h12",
+        ],
+    )?;
+    c.range("fiducial.min_margin", fid.min_margin, 0.0, 1000.0)?;
+
+    let h = &rig.hips;
+    c.range("hips.preplan_poses", h.preplan_poses as f64, 10.0, 10_000.0)?;
+    c.range(
+        "hips.transition_steps",
+        h.transition_steps as f64,
+        1.0,
+        1000.0,
+    )?;
+    c.range(
+        "hips.approach_distance_mm",
+        h.approach_distance_mm,
+        0.0,
+        1000.0,
+    )?;
+    c.one_of(
+        "hips.weight_policy",
+        &h.weight_policy,
+        &["linear", "constant", "exponential"],
+    )?;
+    c.one_of("hips.fit", &h.fit, &["all", "extrinsics", "linear"])?;
+    c.range("hips.pixel_sigma_px", h.pixel_sigma_px, 0.001, 100.0)?;
+    c.range("hips.max_joint_step_deg", h.max_joint_step_deg, 0.01, 180.0)?;
+
+    let s = &rig.safety;
+    for k in 0..3 {
+        c.finite(
+            &format!("safety.workspace_min_mm[{k}]"),
+            s.workspace_min_mm[k],
+        )?;
+        c.finite(
+            &format!("safety.workspace_max_mm[{k}]"),
+            s.workspace_max_mm[k],
+        )?;
+        if s.workspace_min_mm[k] >= s.workspace_max_mm[k] {
+            return Err(c.err(
+                &format!("safety.workspace_min_mm[{k}]"),
+                s.workspace_min_mm[k],
+                &format!(
+                    "must be below workspace_max_mm[{k}] = {}",
+                    s.workspace_max_mm[k]
+                ),
+            ));
+        }
+    }
+    c.range(
+        "safety.max_joint_speed_deg_s",
+        s.max_joint_speed_deg_s,
+        0.1,
+        1000.0,
+    )?;
+
+    let m = &rig.mock;
+    for (k, v) in m.link_error_mm.iter().enumerate() {
+        c.range(&format!("mock.link_error_mm[{k}]"), *v, -100.0, 100.0)?;
+    }
+    for (k, v) in m.joint_offset_error_deg.iter().enumerate() {
+        c.range(
+            &format!("mock.joint_offset_error_deg[{k}]"),
+            *v,
+            -30.0,
+            30.0,
+        )?;
+    }
+    for (k, v) in m.backlash_deg.iter().enumerate() {
+        c.range(&format!("mock.backlash_deg[{k}]"), *v, 0.0, 10.0)?;
+    }
+    c.range("mock.encoder_counts", m.encoder_counts as f64, 16.0, 1e7)?;
+    c.range("mock.camera_drift_deg", m.camera_drift_deg, -30.0, 30.0)?;
+    c.range("mock.camera_drift_mm", m.camera_drift_mm, -500.0, 500.0)?;
+    c.range("mock.image_noise", m.image_noise, 0.0, 100.0)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::parse;
+    use super::*;
+
+    #[test]
+    fn the_default_rig_is_valid() {
+        assert!(validate(&Rig::default(), "default").is_ok());
+    }
+
+    #[test]
+    fn an_unknown_field_is_named_with_its_line() {
+        let e = parse("[arm]\ndriver = \"mock\"\nbaudd = 3\n", "r.toml").unwrap_err();
+        let s = e.to_string();
+        assert!(
+            s.contains("r.toml") && s.contains("baudd") && s.contains("line 3"),
+            "{s}"
+        );
+    }
+
+    #[test]
+    fn a_bad_value_names_field_value_and_allowed() {
+        let e = parse("[hips]\nweight_policy = \"quadratic\"\n", "r.toml").unwrap_err();
+        let s = e.to_string();
+        assert!(
+            s.contains("hips.weight_policy") && s.contains("quadratic"),
+            "{s}"
+        );
+        assert!(s.contains("linear, constant, exponential"), "{s}");
+    }
+
+    #[test]
+    fn nan_is_refused_with_the_place_named() {
+        let e = parse("[hips]\napproach_distance_mm = nan\n", "r.toml").unwrap_err();
+        assert!(e.to_string().contains("hips.approach_distance_mm"), "{e}");
+    }
+
+    #[test]
+    fn joint_limits_must_be_ordered_and_ids_unique() {
+        let text =
+            "[arm]\ndriver = \"dynamixel\"\n[[arm.joints]]\nid = 1\nmin_deg = 10\nmax_deg = -10\n";
+        let e = parse(text, "r.toml").unwrap_err();
+        assert!(e.to_string().contains("arm.joints[0].min_deg"), "{e}");
+        let text =
+            "[arm]\ndriver = \"dynamixel\"\n[[arm.joints]]\nid = 1\n[[arm.joints]]\nid = 1\n";
+        let e = parse(text, "r.toml").unwrap_err();
+        assert!(e.to_string().contains("arm.joints[1].id"), "{e}");
+    }
+
+    #[test]
+    fn a_dynamixel_arm_needs_a_supported_baud() {
+        let text = "[arm]\ndriver = \"dynamixel\"\nbaud = 12345\n[[arm.joints]]\nid = 1\n";
+        let e = parse(text, "r.toml").unwrap_err();
+        assert!(
+            e.to_string().contains("arm.baud") && e.to_string().contains("1000000"),
+            "{e}"
+        );
+    }
+}
