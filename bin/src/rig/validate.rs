@@ -175,17 +175,6 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
             "the replay driver needs the recorded folder",
         ));
     }
-    if cam.driver != CameraDriver::Mock {
-        for (field, v) in [
-            ("cameras.left_model", &cam.left_model),
-            ("cameras.right_model", &cam.right_model),
-        ] {
-            if v.trim().is_empty() {
-                return Err(c.err(field, "\"\"", "a .cahvor or .cahvore file"));
-            }
-        }
-    }
-
     let fid = &rig.fiducial;
     c.range("fiducial.size_mm", fid.size_mm, 1.0, 1000.0)?;
     for (k, v) in fid.offset_mm.iter().enumerate() {
@@ -342,5 +331,24 @@ mod tests {
             e.to_string().contains("arm.baud") && e.to_string().contains("1000000"),
             "{e}"
         );
+    }
+}
+
+#[cfg(test)]
+mod shipped {
+    use std::path::Path;
+
+    #[test]
+    fn every_shipped_rig_file_loads() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                super::super::load(&path).unwrap_or_else(|e| panic!("{e}"));
+                n += 1;
+            }
+        }
+        assert!(n >= 3, "expected the three shipped rigs, found {n}");
     }
 }
