@@ -14,6 +14,32 @@ pub enum HipsError {
         /// The offending value.
         value: f64,
     },
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A dataset record that cannot be used.
+    #[error("{path}: line {line}: {reason}")]
+    Dataset {
+        /// The dataset file.
+        path: String,
+        /// The line (1-based).
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A backlash characterisation that cannot give a result.
+    #[error("backlash of joint {joint}: {reason}")]
+    Backlash {
+        /// The joint (chain index).
+        joint: usize,
+        /// Why.
+        reason: String,
+    },
     /// A camera model that cannot be used as given.
     #[error("invalid camera model: {reason}")]
     InvalidModel {

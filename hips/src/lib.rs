@@ -8,7 +8,9 @@
 //! This crate depends on no hardware crate; see `docs/architecture.md`.
 //! Conventions (frames, units, pixels) are in `docs/conventions.md`.
 
+pub mod backlash;
 pub mod camera;
+pub mod dataset;
 pub mod error;
 pub mod hardware;
 

@@ -1,0 +1,322 @@
+//! Recorded datasets: one JSON line per captured sample, flushed as it is captured, so a run
+//! that stops or crashes keeps every sample up to the last one, and a later run can resume or
+//! refit offline from the same records.
+//!
+//! File layout: `samples.jsonl` in a run folder. Each line is one [`SampleRecord`]. Joint
+//! angles are in radians (chain convention), pixels in the project convention, times in
+//! seconds since the start of the run.
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{HipsError, Result};
+
+/// Which part of the method a sample belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Phase {
+    /// The preplanned trajectory (Static HIPS).
+    Preplan,
+    /// The transition trajectory of an On-Line approach.
+    Transition,
+    /// A backlash characterisation run.
+    Backlash,
+}
+
+/// One sample: where the arm was and where the fiducial was seen.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleRecord {
+    /// Index within its run, counting from 0.
+    pub index: usize,
+    /// Which part of the method.
+    pub phase: Phase,
+    /// The commanded joint angles (rad).
+    pub goal_rad: Vec<f64>,
+    /// The joint angles read back at rest (rad).
+    pub joints_rad: Vec<f64>,
+    /// The fiducial in the left image (px), or `None` when it was not seen.
+    pub left_px: Option<[f64; 2]>,
+    /// The fiducial in the right image (px), or `None` when it was not seen.
+    pub right_px: Option<[f64; 2]>,
+    /// Capture time since the start of the run (s).
+    pub time_s: f64,
+    /// Free-form note (why a detection was missing, the approach step, …).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub note: String,
+}
+
+impl SampleRecord {
+    fn check(&self, path: &Path, line: usize) -> Result<()> {
+        let bad = |what: &str, value: f64| HipsError::Dataset {
+            path: path.display().to_string(),
+            line,
+            reason: format!("{what} is not finite ({value})"),
+        };
+        for (k, v) in self.goal_rad.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(bad(&format!("goal_rad[{k}]"), *v));
+            }
+        }
+        for (k, v) in self.joints_rad.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(bad(&format!("joints_rad[{k}]"), *v));
+            }
+        }
+        for (name, px) in [("left_px", self.left_px), ("right_px", self.right_px)] {
+            if let Some(q) = px {
+                for (k, v) in q.iter().enumerate() {
+                    if !v.is_finite() {
+                        return Err(bad(&format!("{name}[{k}]"), *v));
+                    }
+                }
+            }
+        }
+        if self.goal_rad.len() != self.joints_rad.len() {
+            return Err(HipsError::Dataset {
+                path: path.display().to_string(),
+                line,
+                reason: format!(
+                    "goal_rad has {} joints but joints_rad has {}",
+                    self.goal_rad.len(),
+                    self.joints_rad.len()
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Appends records to a dataset file, one flushed line each.
+#[derive(Debug)]
+pub struct DatasetWriter {
+    path: PathBuf,
+    file: File,
+    count: usize,
+}
+
+impl DatasetWriter {
+    /// Create a new dataset file; an existing file is an error (use [`DatasetWriter::append`]
+    /// to resume), so nothing recorded is ever overwritten.
+    pub fn create(path: &Path) -> Result<Self> {
+        let file = OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)
+            .map_err(|e| io_error(path, e))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            file,
+            count: 0,
+        })
+    }
+
+    /// Open an existing dataset to append to it; returns the writer and the records already
+    /// there (checked line by line). A last line cut short by a crash is dropped with a
+    /// warning and rewritten away, so the file stays valid.
+    pub fn append(path: &Path) -> Result<(Self, Vec<SampleRecord>)> {
+        let (records, valid_len) = read_records(path, true)?;
+        let file = OpenOptions::new()
+            .write(true)
+            .open(path)
+            .map_err(|e| io_error(path, e))?;
+        file.set_len(valid_len).map_err(|e| io_error(path, e))?;
+        let mut file = file;
+        use std::io::Seek;
+        file.seek(std::io::SeekFrom::End(0))
+            .map_err(|e| io_error(path, e))?;
+        Ok((
+            Self {
+                path: path.to_path_buf(),
+                file,
+                count: records.len(),
+            },
+            records,
+        ))
+    }
+
+    /// Write one record and flush it to the operating system (and to disk: `sync_data`).
+    pub fn write(&mut self, record: &SampleRecord) -> Result<()> {
+        record.check(&self.path, self.count + 1)?;
+        let mut line = serde_json::to_string(record).map_err(|e| HipsError::Dataset {
+            path: self.path.display().to_string(),
+            line: self.count + 1,
+            reason: e.to_string(),
+        })?;
+        line.push('\n');
+        self.file
+            .write_all(line.as_bytes())
+            .and_then(|()| self.file.sync_data())
+            .map_err(|e| io_error(&self.path, e))?;
+        self.count += 1;
+        Ok(())
+    }
+
+    /// Number of records in the file.
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    /// True when the file holds no record.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+fn io_error(path: &Path, e: std::io::Error) -> HipsError {
+    HipsError::Io {
+        path: path.display().to_string(),
+        source: e,
+    }
+}
+
+/// Read every record of a dataset file; a malformed line is an error naming the file and line.
+pub fn read_dataset(path: &Path) -> Result<Vec<SampleRecord>> {
+    read_records(path, false).map(|(r, _)| r)
+}
+
+/// Returns the records and the byte length of the valid prefix. With `tolerate_cut_tail`, a
+/// last line without its newline that does not parse (a write cut by a crash) is dropped.
+fn read_records(path: &Path, tolerate_cut_tail: bool) -> Result<(Vec<SampleRecord>, u64)> {
+    let file = File::open(path).map_err(|e| io_error(path, e))?;
+    let mut reader = BufReader::new(file);
+    let mut records = Vec::new();
+    let mut valid_len = 0u64;
+    let mut line_no = 0usize;
+    let mut buf = String::new();
+    loop {
+        buf.clear();
+        let n = reader.read_line(&mut buf).map_err(|e| io_error(path, e))?;
+        if n == 0 {
+            break;
+        }
+        line_no += 1;
+        let complete = buf.ends_with('\n');
+        let text = buf.trim();
+        if text.is_empty() {
+            valid_len += n as u64;
+            continue;
+        }
+        match serde_json::from_str::<SampleRecord>(text) {
+            Ok(rec) => {
+                rec.check(path, line_no)?;
+                records.push(rec);
+                valid_len += n as u64;
+            }
+            Err(_) if tolerate_cut_tail && !complete => {
+                tracing::warn!(
+                    "{}: line {line_no} was cut short (a run stopped mid-write); dropped",
+                    path.display()
+                );
+                break;
+            }
+            Err(e) => {
+                return Err(HipsError::Dataset {
+                    path: path.display().to_string(),
+                    line: line_no,
+                    reason: e.to_string(),
+                })
+            }
+        }
+    }
+    Ok((records, valid_len))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec(i: usize) -> SampleRecord {
+        SampleRecord {
+            index: i,
+            phase: Phase::Preplan,
+            goal_rad: vec![0.1, 0.2],
+            joints_rad: vec![0.1001, 0.1999],
+            left_px: Some([100.25, 200.5]),
+            right_px: if i % 2 == 0 { None } else { Some([1.0, 2.0]) },
+            time_s: i as f64 * 0.5,
+            note: String::new(),
+        }
+    }
+
+    fn tmp(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("hips-dataset-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join("samples.jsonl")
+    }
+
+    #[test]
+    fn records_round_trip_exactly() {
+        let p = tmp("rt");
+        let mut w = DatasetWriter::create(&p).unwrap();
+        for i in 0..5 {
+            w.write(&rec(i)).unwrap();
+        }
+        assert_eq!(
+            read_dataset(&p).unwrap(),
+            (0..5).map(rec).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn an_existing_dataset_is_never_overwritten() {
+        let p = tmp("ow");
+        DatasetWriter::create(&p).unwrap().write(&rec(0)).unwrap();
+        assert!(DatasetWriter::create(&p).is_err());
+        assert_eq!(read_dataset(&p).unwrap().len(), 1);
+    }
+
+    #[test]
+    fn a_line_cut_by_a_crash_is_dropped_on_resume_and_appending_goes_on() {
+        let p = tmp("cut");
+        let mut w = DatasetWriter::create(&p).unwrap();
+        w.write(&rec(0)).unwrap();
+        w.write(&rec(1)).unwrap();
+        drop(w);
+        let mut f = OpenOptions::new().append(true).open(&p).unwrap();
+        f.write_all(b"{\"index\":2,\"pha").unwrap();
+        drop(f);
+        assert!(
+            read_dataset(&p).is_err(),
+            "a strict read reports the cut line"
+        );
+        let (mut w, old) = DatasetWriter::append(&p).unwrap();
+        assert_eq!(old.len(), 2);
+        w.write(&rec(2)).unwrap();
+        assert_eq!(
+            read_dataset(&p).unwrap(),
+            (0..3).map(rec).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn a_malformed_line_names_file_and_line() {
+        let p = tmp("bad");
+        let mut w = DatasetWriter::create(&p).unwrap();
+        w.write(&rec(0)).unwrap();
+        drop(w);
+        let mut f = OpenOptions::new().append(true).open(&p).unwrap();
+        f.write_all(b"{\"index\": \"x\"}\n").unwrap();
+        let e = read_dataset(&p).unwrap_err().to_string();
+        assert!(e.contains("samples.jsonl") && e.contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn nan_is_refused_with_the_field_named() {
+        let p = tmp("nan");
+        let mut w = DatasetWriter::create(&p).unwrap();
+        let mut r = rec(0);
+        r.joints_rad[1] = f64::NAN;
+        let e = w.write(&r).unwrap_err().to_string();
+        assert!(e.contains("joints_rad[1]"), "{e}");
+        assert_eq!(w.len(), 0);
+    }
+}
