@@ -20,6 +20,28 @@ pub enum HipsError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A point has no pixel in a camera model: behind the camera, outside the model's field of
+    /// view, beyond the distortion fold, or the CAHVORE angle solve failed.
+    #[error("no projection: {reason}")]
+    NoProjection {
+        /// Why, with the point and the failing quantity.
+        reason: String,
+    },
+    /// A pixel has no ray in a camera model: beyond a distortion fold, outside the field of
+    /// view, or an iterative solve failed.
+    #[error("no unprojection: {reason}")]
+    NoUnprojection {
+        /// Why, with the pixel and the failing quantity.
+        reason: String,
+    },
+    /// A parameter vector of the wrong length was given to a camera parametrisation.
+    #[error("parameter vector has length {got}, expected {expected}")]
+    ParamLength {
+        /// Number of parameters the parametrisation has.
+        expected: usize,
+        /// Number given.
+        got: usize,
+    },
 }
 
 /// Result alias of the `hips` crate.

@@ -5,6 +5,18 @@
 //! C, E, points and ray origins share that unit. H and V are in pixels, A and O unit vectors,
 //! R dimensionless. Pixels follow `docs/conventions.md`.
 
+// Checks are written `!(x > 0.0)` on purpose: they must also reject NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+mod cahv;
+mod cahvor;
+mod cahvore;
+mod project;
+mod radial;
+pub mod unproject;
+
+pub use unproject::Ray;
+
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
