@@ -11,10 +11,19 @@
 mod cahv;
 mod cahvor;
 mod cahvore;
+mod gauge;
+pub mod internal;
+pub mod mrcal;
+pub mod params;
+pub mod pinhole;
 mod project;
 mod radial;
 pub mod unproject;
 
+pub use internal::Internal;
+pub use mrcal::MrcalModel;
+pub use params::{FitSet, ModelParams, ParamSpec};
+pub use pinhole::Pinhole;
 pub use unproject::Ray;
 
 use nalgebra::Vector3;

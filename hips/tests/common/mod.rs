@@ -80,3 +80,78 @@ pub fn max_abs_diff(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
     assert_eq!(a.shape(), b.shape());
     (a - b).abs().max()
 }
+
+/// A random, plausible camera model: general pose, fx, fy in 300–1200 px, small skew, O
+/// within ~3° of A, moderate distortion, E of a few mm for CAHVORE. `kind`: 0 CAHV,
+/// 1 CAHVOR, 2 CAHVORE L = 1, 3 CAHVORE L = 0, 4 CAHVORE general L in [−0.5, 1].
+pub fn random_model<R: rand::Rng>(rng: &mut R, kind: u32) -> CameraModel {
+    use hips::camera::Pinhole;
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+    let axis = Vector3::new(
+        rng.gen_range(-1.0..1.0),
+        rng.gen_range(-1.0..1.0),
+        rng.gen_range(-1.0..1.0),
+    );
+    let rot = UnitQuaternion::from_scaled_axis(axis * rng.gen_range(0.0..3.0));
+    let c = Vector3::new(
+        rng.gen_range(-1.0..1.0),
+        rng.gen_range(-1.0..1.0),
+        rng.gen_range(-1.0..1.0),
+    );
+    let t = -(rot * c);
+    let pin = Pinhole {
+        fx: rng.gen_range(300.0..1200.0),
+        fy: rng.gen_range(300.0..1200.0),
+        cx: rng.gen_range(200.0..800.0),
+        cy: rng.gen_range(150.0..600.0),
+        skew: rng.gen_range(-3.0..3.0),
+        camera_from_world: Isometry3::from_parts(Translation3::from(t), rot),
+    };
+    let cahv = pin.to_cahv().unwrap();
+    if kind == 0 {
+        return cahv;
+    }
+    let (alpha, beta) = (rng.gen_range(-0.05..0.05), rng.gen_range(-0.05..0.05));
+    let o_cam = Vector3::new(
+        f64::sin(alpha) * f64::cos(beta),
+        f64::sin(beta),
+        f64::cos(alpha) * f64::cos(beta),
+    );
+    let o = rot.inverse() * o_cam;
+    let r = Vector3::new(
+        rng.gen_range(-0.05..0.05),
+        rng.gen_range(-0.2..0.1),
+        rng.gen_range(-0.01..0.05),
+    );
+    if kind == 1 {
+        return CameraModel::cahvor(cahv.c, cahv.a, cahv.h, cahv.v, o, r).unwrap();
+    }
+    let e = Vector3::new(
+        rng.gen_range(-0.005..0.005),
+        rng.gen_range(-0.003..0.003),
+        rng.gen_range(-0.001..0.001),
+    );
+    let l = match kind {
+        2 => 1.0,
+        3 => 0.0,
+        _ => rng.gen_range(-0.5..1.0),
+    };
+    CameraModel::cahvore(cahv.c, cahv.a, cahv.h, cahv.v, o, r, e, l).unwrap()
+}
+
+/// A random world point at `range` (world units) and at most `max_angle` (rad) off the
+/// model's O axis (A for CAHV).
+pub fn random_point<R: rand::Rng>(
+    rng: &mut R,
+    m: &CameraModel,
+    max_angle: f64,
+    range: f64,
+) -> Vector3<f64> {
+    let o = m.o;
+    let u = o.cross(&Vector3::new(0.3, -0.5, 0.8)).normalize();
+    let w = o.cross(&u);
+    let ang = max_angle * rng.gen_range(0.0f64..1.0).sqrt();
+    let az = rng.gen_range(0.0..std::f64::consts::TAU);
+    let dir = ang.cos() * o + ang.sin() * (az.cos() * u + az.sin() * w);
+    m.c + range * dir
+}

@@ -1,0 +1,285 @@
+//! The minimal parametrisation of a camera model for least squares (spec §8).
+//!
+//! A [`ModelParams`] is built around a reference model. Its parameter vector x holds, in this
+//! order, the subset selected by [`ParamSpec`] of
+//!
+//! | name | meaning | unit |
+//! |---|---|---|
+//! | `rot_x, rot_y, rot_z` | local rotation δ: `camera_from_world = exp([δ]×)·R₀` | rad |
+//! | `c_x, c_y, c_z` | camera centre C | world units |
+//! | `fx, fy, cx, cy` | linear intrinsics (the pinhole of spec §2.4) | px |
+//! | `skew` | pinhole skew s (`H = fx·r1 + s·r2 + cx·r3`) | px |
+//! | `alpha, beta` | O in the camera frame, mrcal's o(α, β) (spec §5) | rad |
+//! | `r1, r2` | radial distortion, r0 fixed at 0 (the r0 gauge map is applied first) | — |
+//! | `e0, e1, e2` | CAHVORE pupil motion | world units |
+//!
+//! Parameters not selected keep their reference values, so the model at the initial values
+//! reproduces the reference model exactly (up to rounding, and up to the r0 gauge map, which
+//! changes no pixel). The linearity L is never a parameter.
+
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{HipsError, Result};
+
+use super::mrcal::{alpha_beta_from_o, o_from_alpha_beta};
+use super::pinhole::Pinhole;
+use super::{CameraModel, ModelKind};
+
+/// Which parameters a fit estimates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FitSet {
+    /// Pose, fx, fy, cx, cy (+ skew if `fit_skew`), O as (α, β), r1, r2 (+ E if `fit_e`).
+    /// For a CAHV model the same as [`FitSet::Linear`].
+    All,
+    /// Pose only (rotation and C).
+    Extrinsics,
+    /// Pose and the linear intrinsics fx, fy, cx, cy (+ skew if `fit_skew`); distortion fixed.
+    Linear,
+}
+
+/// What a [`ModelParams`] estimates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ParamSpec {
+    /// The parameter set.
+    pub fit: FitSet,
+    /// Also estimate the skew (needed to reproduce JPL models with θ ≠ −90° exactly while
+    /// fitting the linear intrinsics; otherwise the skew is held at its reference value).
+    pub fit_skew: bool,
+    /// Also estimate E (CAHVORE with [`FitSet::All`] only; needs near-field data at several
+    /// ranges, spec §8).
+    pub fit_e: bool,
+}
+
+const N_FULL: usize = 18;
+const FULL_NAMES: [&str; N_FULL] = [
+    "rot_x", "rot_y", "rot_z", "c_x", "c_y", "c_z", "fx", "fy", "cx", "cy", "skew", "alpha",
+    "beta", "r1", "r2", "e0", "e1", "e2",
+];
+const FX: usize = 6;
+const SKEW: usize = 10;
+const ALPHA: usize = 11;
+const E0: usize = 15;
+
+/// A camera model as a minimal parameter vector around a reference model (spec §8).
+#[derive(Debug, Clone)]
+pub struct ModelParams {
+    reference: CameraModel,
+    spec: ParamSpec,
+    /// World → camera rotation R₀ at δ = 0.
+    rot0: Rotation3<f64>,
+    full: [f64; N_FULL],
+    free: Vec<usize>,
+    model: CameraModel,
+    /// ∂(JPL vectors)/∂x, (12|18|21) × len.
+    d_jpl_d_x: DMatrix<f64>,
+}
+
+fn skew_matrix(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// Left Jacobian of SO(3): `exp(φ + dφ) ≈ exp([J_l(φ)·dφ]×)·exp(φ)`.
+fn left_jacobian(phi: &Vector3<f64>) -> Matrix3<f64> {
+    let th2 = phi.norm_squared();
+    let k = skew_matrix(phi);
+    let (a, b) = if th2 < 1e-10 {
+        (0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0)
+    } else {
+        let th = th2.sqrt();
+        ((1.0 - th.cos()) / th2, (th - th.sin()) / (th2 * th))
+    };
+    Matrix3::identity() + a * k + b * k * k
+}
+
+impl ModelParams {
+    /// Parametrise `model`. The r0 gauge map ([`CameraModel::without_r0`]) is applied first,
+    /// so the model at the initial values has r0 = 0 and the same pixels. Errors with
+    /// [`HipsError::InvalidModel`] for a mirrored or degenerate model.
+    pub fn new(model: &CameraModel, spec: ParamSpec) -> Result<Self> {
+        let m = model.without_r0();
+        let pin = Pinhole::from_model(&m)?;
+        let rot0 = pin.camera_from_world.rotation.to_rotation_matrix();
+        let mut full = [0.0; N_FULL];
+        full[3..6].copy_from_slice(m.c.as_slice());
+        full[FX] = pin.fx;
+        full[FX + 1] = pin.fy;
+        full[FX + 2] = pin.cx;
+        full[FX + 3] = pin.cy;
+        full[SKEW] = pin.skew;
+        let distorted = !matches!(m.kind, ModelKind::Cahv);
+        if distorted {
+            let (alpha, beta) = alpha_beta_from_o(&(rot0 * m.o));
+            full[ALPHA] = alpha;
+            full[ALPHA + 1] = beta;
+            full[13] = m.r[1];
+            full[14] = m.r[2];
+            full[E0..E0 + 3].copy_from_slice(m.e.as_slice());
+        }
+        let mut free: Vec<usize> = (0..6).collect();
+        if spec.fit != FitSet::Extrinsics {
+            free.extend(FX..FX + 4);
+            if spec.fit_skew {
+                free.push(SKEW);
+            }
+        }
+        if spec.fit == FitSet::All && distorted {
+            free.extend(ALPHA..ALPHA + 4);
+            if spec.fit_e && matches!(m.kind, ModelKind::Cahvore { .. }) {
+                free.extend(E0..E0 + 3);
+            }
+        }
+        let mut out = Self {
+            reference: m.clone(),
+            spec,
+            rot0,
+            full,
+            free,
+            model: m,
+            d_jpl_d_x: DMatrix::zeros(0, 0),
+        };
+        out.refresh();
+        Ok(out)
+    }
+
+    /// Number of parameters.
+    pub fn len(&self) -> usize {
+        self.free.len()
+    }
+
+    /// Always false: the pose is always estimated.
+    pub fn is_empty(&self) -> bool {
+        self.free.is_empty()
+    }
+
+    /// What is estimated.
+    pub fn spec(&self) -> ParamSpec {
+        self.spec
+    }
+
+    /// Parameter names, in the order of [`ModelParams::values`] (see the module table).
+    pub fn names(&self) -> Vec<String> {
+        self.free
+            .iter()
+            .map(|&i| FULL_NAMES[i].to_string())
+            .collect()
+    }
+
+    /// The current parameter vector x (units in the module table).
+    pub fn values(&self) -> DVector<f64> {
+        DVector::from_iterator(self.free.len(), self.free.iter().map(|&i| self.full[i]))
+    }
+
+    /// Set x. Errors with [`HipsError::ParamLength`] for a wrong length and
+    /// [`HipsError::NotFinite`] for NaN/inf entries (nothing is changed then).
+    pub fn set_values(&mut self, x: &DVector<f64>) -> Result<()> {
+        if x.len() != self.free.len() {
+            return Err(HipsError::ParamLength {
+                expected: self.free.len(),
+                got: x.len(),
+            });
+        }
+        for (k, v) in x.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(HipsError::NotFinite {
+                    what: format!("camera parameter {}", FULL_NAMES[self.free[k]]),
+                    value: *v,
+                });
+            }
+        }
+        for (k, &i) in self.free.iter().enumerate() {
+            self.full[i] = x[k];
+        }
+        self.refresh();
+        Ok(())
+    }
+
+    /// Move the reference rotation to the current one and zero the rotation parameters; the
+    /// model is unchanged. Keeps δ small during long optimisations.
+    pub fn rebase(&mut self) {
+        let delta = Vector3::new(self.full[0], self.full[1], self.full[2]);
+        self.rot0 = Rotation3::new(delta) * self.rot0;
+        self.full[0] = 0.0;
+        self.full[1] = 0.0;
+        self.full[2] = 0.0;
+        self.refresh();
+    }
+
+    /// The model at the current values (JPL vector form, r0 = 0).
+    pub fn model(&self) -> CameraModel {
+        self.model.clone()
+    }
+
+    /// Pixel (px) of world point `p` and ∂q/∂x (2 × len) at the current values. Same errors as
+    /// [`CameraModel::project`].
+    pub fn project_with_jacobian(&self, p: &Vector3<f64>) -> Result<(Vector2<f64>, DMatrix<f64>)> {
+        let (q, _, d_q_d_jpl) = self.model.project_with_param_jacobian(p)?;
+        Ok((q, d_q_d_jpl * &self.d_jpl_d_x))
+    }
+
+    /// Recompute the model and ∂(JPL)/∂x from `full`.
+    fn refresh(&mut self) {
+        let f = &self.full;
+        let delta = Vector3::new(f[0], f[1], f[2]);
+        let rot = Rotation3::new(delta) * self.rot0;
+        let rm = *rot.matrix();
+        let rt = rm.transpose();
+        let jl = left_jacobian(&delta);
+        let row = |i: usize| -> Vector3<f64> { rm.row(i).transpose() };
+        let (r1, r2, r3) = (row(0), row(1), row(2));
+        let (fx, fy, cx, cy, s) = (f[FX], f[FX + 1], f[FX + 2], f[FX + 3], f[SKEW]);
+        let h_cam = Vector3::new(fx, s, cx);
+        let v_cam = Vector3::new(0.0, fy, cy);
+        let a_cam = Vector3::new(0.0, 0.0, 1.0);
+        let [o_cam, do_da, do_db] = o_from_alpha_beta(f[ALPHA], f[ALPHA + 1]);
+
+        let mut m = self.reference.clone();
+        m.c = Vector3::new(f[3], f[4], f[5]);
+        m.a = r3;
+        m.h = rt * h_cam;
+        m.v = rt * v_cam;
+        let distorted = !matches!(m.kind, ModelKind::Cahv);
+        if distorted {
+            m.o = rt * o_cam;
+            m.r = Vector3::new(0.0, f[13], f[14]);
+            m.e = Vector3::new(f[E0], f[E0 + 1], f[E0 + 2]);
+        } else {
+            m.o = m.a;
+        }
+
+        // ∂(JPL)/∂(full): a world vector w = Rᵀ·v_cam has ∂w/∂δ = Rᵀ [v_cam]× J_l(δ).
+        let n = m.jpl_param_count();
+        let mut d = DMatrix::<f64>::zeros(n, N_FULL);
+        let mut put = |r0: usize, c0: usize, b: &Matrix3<f64>| {
+            d.view_mut((r0, c0), (3, 3)).copy_from(b);
+        };
+        put(0, 3, &Matrix3::identity());
+        put(3, 0, &(rt * skew_matrix(&a_cam) * jl));
+        put(6, 0, &(rt * skew_matrix(&h_cam) * jl));
+        put(9, 0, &(rt * skew_matrix(&v_cam) * jl));
+        if distorted {
+            put(12, 0, &(rt * skew_matrix(&o_cam) * jl));
+        }
+        let mut col = |r0: usize, c: usize, v: &Vector3<f64>| {
+            d.view_mut((r0, c), (3, 1)).copy_from(v);
+        };
+        col(6, FX, &r1);
+        col(6, SKEW, &r2);
+        col(6, FX + 2, &r3);
+        col(9, FX + 1, &r2);
+        col(9, FX + 3, &r3);
+        if distorted {
+            col(12, ALPHA, &(rt * do_da));
+            col(12, ALPHA + 1, &(rt * do_db));
+            d[(16, 13)] = 1.0;
+            d[(17, 14)] = 1.0;
+        }
+        if n > 18 {
+            for k in 0..3 {
+                d[(18 + k, E0 + k)] = 1.0;
+            }
+        }
+        self.d_jpl_d_x = d.select_columns(self.free.iter());
+        self.model = m;
+    }
+}
