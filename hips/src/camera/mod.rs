@@ -5,6 +5,27 @@
 //! C, E, points and ray origins share that unit. H and V are in pixels, A and O unit vectors,
 //! R dimensionless. Pixels follow `docs/conventions.md`.
 
+// Checks are written `!(x > 0.0)` on purpose: they must also reject NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+mod cahv;
+mod cahvor;
+mod cahvore;
+mod gauge;
+pub mod internal;
+pub mod mrcal;
+pub mod params;
+pub mod pinhole;
+mod project;
+mod radial;
+pub mod unproject;
+
+pub use internal::Internal;
+pub use mrcal::MrcalModel;
+pub use params::{FitSet, ModelParams, ParamSpec};
+pub use pinhole::Pinhole;
+pub use unproject::Ray;
+
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
