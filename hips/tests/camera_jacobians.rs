@@ -118,7 +118,7 @@ fn projection_jacobians_match_finite_differences() {
             let d = richardson(h, |t| {
                 let mut x = x0.clone();
                 x[k] += t;
-                with_jpl(&m, &x).project(&p).unwrap().map(|v| v)
+                with_jpl(&m, &x).project(&p).unwrap()
             });
             fd.set_column(k, &d);
         }
