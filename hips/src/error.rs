@@ -1,5 +1,7 @@
 //! The one error type of the `hips` crate.
 
+use std::path::PathBuf;
+
 use thiserror::Error;
 
 /// Everything that can go wrong in the HIPS core. Each variant carries the values that explain
@@ -18,6 +20,31 @@ pub enum HipsError {
     #[error("invalid camera model: {reason}")]
     InvalidModel {
         /// What is wrong with it.
+        reason: String,
+    },
+    /// A camera model file (`.cahvor` / `.cahvore`) that cannot be read as written.
+    #[error("{}:{line}: expected {expected}", path.display())]
+    ModelFile {
+        /// The file (or the name given for text that did not come from a file).
+        path: PathBuf,
+        /// 1-based line number of the problem (one past the last line for a missing field).
+        line: usize,
+        /// What the reader expected to find there.
+        expected: String,
+    },
+    /// Reading or writing a camera model file failed at the operating-system level.
+    #[error("{}: {source}", path.display())]
+    ModelFileIo {
+        /// The file being read or written.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Stereo triangulation has no meaningful answer for these rays.
+    #[error("cannot triangulate: {reason}")]
+    Triangulation {
+        /// Why (parallel rays, point behind a camera, no convergence, …), with the values.
         reason: String,
     },
 }

@@ -174,3 +174,8 @@ impl CameraModel {
         }
     }
 }
+
+pub mod file;
+mod world_scale;
+
+pub use file::ModelFile;
