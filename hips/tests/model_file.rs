@@ -10,11 +10,12 @@ use hips::HipsError;
 use nalgebra::{DMatrix, Matrix5, Vector3};
 use proptest::prelude::*;
 
+/// |got − want|∞ ≤ tol · max(1, |want|∞).
 fn assert_vec_close(what: &str, got: &Vector3<f64>, want: &Vector3<f64>, tol: f64) {
-    let d = (got - want).amax();
+    let d = (got - want).amax() / want.amax().max(1.0);
     assert!(
         d <= tol,
-        "{what}: got {got:?}, want {want:?}, diff {d:e} > {tol:e}"
+        "{what}: got {got:?}, want {want:?}, relative diff {d:e} > {tol:e}"
     );
 }
 
@@ -67,8 +68,9 @@ fn reads_every_mrcal_written_file_of_the_vectors() {
             continue;
         };
         let file = ModelFile::parse(text, Path::new(name)).unwrap();
-        // mrcal writes %15.10f: every number is within 5e-11 of the JSON's full-precision one.
-        check_against_jpl(name, &file, cam, 1e-9);
+        // mrcal writes %15.10f: every number is within 5e-11 of the JSON's full-precision one
+        // (A and O then renormalised).
+        check_against_jpl(name, &file, cam, 1e-10);
         let dims = &cam["image_dims_assumed"];
         let want = [
             dims[0].as_u64().unwrap() as u32,
@@ -438,4 +440,49 @@ proptest! {
         let want_si = file.internal_covariance.filter(|m| m.iter().any(|x| *x != 0.0));
         prop_assert_eq!(back.internal_covariance, want_si);
     }
+}
+
+#[test]
+fn shipped_example_models_read_and_agree_with_the_vectors() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.extension()
+                .is_some_and(|e| e == "cahvor" || e == "cahvore")
+        })
+        .collect();
+    names.sort();
+    assert!(names.len() >= 5, "{names:?}");
+    for p in &names {
+        let f = ModelFile::read(p).unwrap();
+        assert!(
+            !f.comment.is_empty(),
+            "{}: say where it comes from",
+            p.display()
+        );
+        assert!(f.model.image_size.is_some(), "{}", p.display());
+    }
+    let cm = ModelFile::read(dir.join("truth_left_cm.cahvor")).unwrap();
+    let m = ModelFile::read(dir.join("truth_left_m.cahvor")).unwrap();
+    let scaled = cm.scale_world(0.01).unwrap().model;
+    assert_vec_close("C (m)", &m.model.c, &scaled.c, 1e-16);
+    // The cm file has 15 decimals, the m file the full JSON values.
+    assert_vec_close("A", &m.model.a, &scaled.a, 1e-15);
+    assert_vec_close("H", &m.model.h, &scaled.h, 1e-12);
+    assert_vec_close("V", &m.model.v, &scaled.v, 1e-12);
+    assert_vec_close("O", &m.model.o, &scaled.o, 1e-15);
+    assert_eq!(m.model.r, scaled.r);
+    let v = common::camera_vectors();
+    let left = ModelFile::read(dir.join("stereo_left_cm.cahvor")).unwrap();
+    // serde_json (without `float_roundtrip`) may parse the JSON 1 ulp off.
+    check_against_jpl("stereo_left", &left, &v["cameras"][0], 1e-15);
+    let right = ModelFile::read(dir.join("stereo_right_cm.cahvor")).unwrap();
+    check_against_jpl(
+        "stereo_right",
+        &right,
+        &v["triangulation"]["right_camera"],
+        1e-15,
+    );
 }
