@@ -30,16 +30,11 @@ fn check_against_jpl(name: &str, file: &ModelFile, cam: &serde_json::Value, tol:
         ("O", m.o),
         ("R", m.r),
     ] {
-        assert_vec_close(
-            &format!("{name} {key}"),
-            &got,
-            &common::vec3(&jpl[key]),
-            tol,
-        );
+        assert_vec_close(&format!("{name} {key}"), &got, &common::v3(&jpl[key]), tol);
     }
     match jpl.get("E") {
         Some(e) => {
-            assert_vec_close(&format!("{name} E"), &m.e, &common::vec3(e), tol);
+            assert_vec_close(&format!("{name} E"), &m.e, &common::v3(e), tol);
             let l = jpl["linearity"].as_f64().unwrap();
             assert_eq!(m.kind, ModelKind::Cahvore { linearity: l }, "{name}");
         }
@@ -56,7 +51,7 @@ fn check_against_jpl(name: &str, file: &ModelFile, cam: &serde_json::Value, tol:
 
 #[test]
 fn reads_every_mrcal_written_file_of_the_vectors() {
-    let v = common::camera_vectors();
+    let v = common::vectors();
     let cams = v["cameras"].as_array().unwrap();
     let mut n = 0;
     for cam in cams {
@@ -84,7 +79,7 @@ fn reads_every_mrcal_written_file_of_the_vectors() {
 
 #[test]
 fn reads_the_hand_written_skewed_file() {
-    let v = common::camera_vectors();
+    let v = common::vectors();
     let cam = v["cameras"]
         .as_array()
         .unwrap()
@@ -104,7 +99,7 @@ fn unnormalised_a_and_o_are_normalised_on_load() {
         C = 9.147 -5.154 13.049\nA = 0.932 0.050 0.359\nH = 265.423 355.507 110.901\n\
         V = 36.251 2.523 367.422\nO = 0.920 0.048 0.388\nR = 0 -0.275 0.0482\n";
     let f = ModelFile::parse(text, Path::new("as_given")).unwrap();
-    let v = common::camera_vectors();
+    let v = common::vectors();
     let cam = &v["cameras"][1];
     assert_eq!(cam["name"], "cahvor_truth_left_raw_skewed");
     check_against_jpl("as_given", &f, cam, 1e-15);
@@ -316,7 +311,7 @@ fn internal_block_and_theta_comment_are_accepted() {
 
 #[test]
 fn scale_world_changes_c_e_and_their_covariance_only() {
-    let v = common::camera_vectors();
+    let v = common::vectors();
     let text = v["cameras"][0]["cahvor_file_written_by_mrcal"]
         .as_str()
         .unwrap();
@@ -338,7 +333,7 @@ fn scale_world_changes_c_e_and_their_covariance_only() {
 fn write_is_atomic_and_reads_back() {
     let dir = common::temp_dir("model-write");
     let path = dir.join("left.cahvor");
-    let v = common::camera_vectors();
+    let v = common::vectors();
     let text = v["cameras"][1]["cahvor_file"].as_str().unwrap();
     let f = ModelFile::parse(text, Path::new("skewed")).unwrap();
     f.write(&path).unwrap();
@@ -474,7 +469,7 @@ fn shipped_example_models_read_and_agree_with_the_vectors() {
     assert_vec_close("V", &m.model.v, &scaled.v, 1e-12);
     assert_vec_close("O", &m.model.o, &scaled.o, 1e-15);
     assert_eq!(m.model.r, scaled.r);
-    let v = common::camera_vectors();
+    let v = common::vectors();
     let left = ModelFile::read(dir.join("stereo_left_cm.cahvor")).unwrap();
     // serde_json (without `float_roundtrip`) may parse the JSON 1 ulp off.
     check_against_jpl("stereo_left", &left, &v["cameras"][0], 1e-15);
