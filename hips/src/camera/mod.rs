@@ -188,6 +188,7 @@ impl CameraModel {
 }
 
 pub mod file;
+pub mod triangulate;
 mod world_scale;
 
 pub use file::ModelFile;
