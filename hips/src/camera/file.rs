@@ -142,7 +142,7 @@ impl ModelFile {
             Some(s) if s.nrows() == n && s.ncols() == n => write_rows(&mut out, s),
             _ => write_rows(&mut out, &DMatrix::zeros(n, n)),
         }
-        let i = internal_of(m);
+        let i = m.internal();
         // The four spaces after `Hs` are what old JPL parsers scan for.
         push_line(&mut out, &format!("Hs    = {}", num(i.hs)));
         push_line(&mut out, &format!("Hc    = {}", num(i.hc)));
@@ -243,31 +243,5 @@ pub(crate) fn num(x: f64) -> String {
         format!("{x}")
     } else {
         format!("{x:e}")
-    }
-}
-
-/// JPL internal parameters (spec §2.3): (hs, hc, vs, vc, θ), px and rad.
-pub(crate) struct InternalValues {
-    pub hs: f64,
-    pub hc: f64,
-    pub vs: f64,
-    pub vc: f64,
-    pub theta: f64,
-}
-
-/// Internal parameters of a model (spec §2.3), for the file's internal block.
-pub(crate) fn internal_of(m: &CameraModel) -> InternalValues {
-    let a = &m.a;
-    let hc = a.dot(&m.h);
-    let vc = a.dot(&m.v);
-    let hs = a.cross(&m.h).norm();
-    let vs = a.cross(&m.v).norm();
-    let theta = f64::atan2(m.v.cross(&m.h).dot(a), a.cross(&m.v).dot(&a.cross(&m.h)));
-    InternalValues {
-        hs,
-        hc,
-        vs,
-        vc,
-        theta,
     }
 }

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use nalgebra::{DMatrix, Matrix5, Vector3};
 
-use super::{internal_of, ModelFile};
+use super::ModelFile;
 use crate::camera::{CameraModel, ModelKind};
 use crate::error::{HipsError, Result};
 
@@ -234,7 +234,7 @@ fn unit_from_file(ctx: &Ctx, v: Vector3<f64>, line: usize, key: &str) -> Result<
 /// The internal block is derived data: when it disagrees with C, A, H, V the vectors win, and
 /// the disagreement is logged.
 fn warn_internal_mismatch(ctx: &Ctx, model: &CameraModel, internal: &[Option<Field<f64>>; 5]) {
-    let i = internal_of(model);
+    let i = model.internal();
     let computed = [i.hs, i.hc, i.vs, i.vc, i.theta];
     for (k, f) in internal.iter().enumerate() {
         if let Some(f) = f {
