@@ -20,6 +20,92 @@ pub enum HipsError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A joint vector whose length does not match the kinematic chain.
+    #[error("{what}: expected {expected} joint values, got {got}")]
+    JointCount {
+        /// What the vector was (e.g. `joint angles`, `perturbation.joint_offset`).
+        what: String,
+        /// Number of joints of the chain.
+        expected: usize,
+        /// Length that was given.
+        got: usize,
+    },
+    /// A joint value outside the joint's limits.
+    #[error(
+        "joint `{joint}` at {value_rad} rad is outside its limits [{lower_rad}, {upper_rad}] rad"
+    )]
+    JointLimit {
+        /// Name of the joint.
+        joint: String,
+        /// The offending value (rad).
+        value_rad: f64,
+        /// Lower limit (rad).
+        lower_rad: f64,
+        /// Upper limit (rad).
+        upper_rad: f64,
+    },
+    /// A target position the arm cannot reach (under the requested orientation constraint,
+    /// branch and joint limits).
+    #[error(
+        "target ({:.4}, {:.4}, {:.4}) m is unreachable: the closest reachable point is {distance_m:.4} m away ({reason})",
+        target_m[0], target_m[1], target_m[2]
+    )]
+    Unreachable {
+        /// The target, in the chain's world frame (m).
+        target_m: [f64; 3],
+        /// Distance from the target to the closest point the solver could reach (m).
+        distance_m: f64,
+        /// Why: `beyond reach`, `inside the minimum reach`, `joint limits`, `no solution on the
+        /// requested branch`, or the solver's best residual.
+        reason: String,
+    },
+    /// A kinematic chain description that cannot be used.
+    #[error("invalid kinematic chain: {field}: {reason}")]
+    InvalidChain {
+        /// The field, as a path (`arm.joints[2].axis`).
+        field: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A TOML document that cannot be parsed into the expected structure.
+    #[error("{what}: TOML error{}: {message}", line.map(|l| format!(" at line {l}")).unwrap_or_default())]
+    Toml {
+        /// Which document (file name or `string`).
+        what: String,
+        /// 1-based line of the error, when known.
+        line: Option<usize>,
+        /// The parser's message (names the key for unknown or mistyped fields).
+        message: String,
+    },
+    /// A URDF document that cannot be read or used.
+    #[error("URDF {file}: {reason}")]
+    Urdf {
+        /// File name, or `string` for in-memory documents.
+        file: String,
+        /// What went wrong.
+        reason: String,
+    },
+    /// A URDF joint of a type the serial-chain kinematics does not support.
+    #[error(
+        "URDF {file}: joint `{joint}` is {joint_type}; only revolute, continuous and fixed joints are supported"
+    )]
+    UnsupportedJoint {
+        /// File name, or `string` for in-memory documents.
+        file: String,
+        /// Name of the joint.
+        joint: String,
+        /// Its type (`prismatic`, `floating`, `planar`, ...).
+        joint_type: String,
+    },
+
+    /// A file that cannot be read.
+    #[error("cannot read {path}: {reason}")]
+    ReadFile {
+        /// The file's path.
+        path: String,
+        /// The operating system's message.
+        reason: String,
+    },
 }
 
 /// Result alias of the `hips` crate.

@@ -11,5 +11,6 @@
 pub mod camera;
 pub mod error;
 pub mod hardware;
+pub mod kinematics;
 
 pub use error::{HipsError, Result};

@@ -1,0 +1,585 @@
+//! Inverse kinematics: damped least squares with joint limits, several deterministic starts,
+//! an optional orientation constraint and a preferred or required branch.
+//!
+//! The task is the tool point (or another flange point) at a world target, plus optionally
+//! * [`OrientationConstraint::ToolPitch`]: the tool axis at a given angle below the horizontal
+//!   (the plane normal to [`Chain::down`]), with its azimuth free — what a 4-DOF yaw + pitch
+//!   arm can do (the paper's arm, the OpenManipulator-X);
+//! * [`OrientationConstraint::ToolAxis`]: the tool axis along a given world direction (5/6-DOF).
+//!
+//! Each iteration solves `(JᵀJ + λ²I) Δq = Jᵀe` on the weighted task residual `e`
+//! (orientation rows scaled by [`IkOptions::orientation_weight_m`] so all rows are metres),
+//! freezes joints that sit on a limit and would be pushed past it, clamps into the limits, and
+//! adapts `λ` Levenberg–Marquardt style. The seed is tried first, then a deterministic spread
+//! of starts (a Halton sequence over the joint limits).
+
+use nalgebra::{DMatrix, DVector, Unit, Vector3};
+
+use super::chain::Chain;
+use super::fk::ChainPose;
+use crate::error::{HipsError, Result};
+
+/// An orientation requirement on the tool axis, in addition to the position target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OrientationConstraint {
+    /// Tool axis at this angle (rad) below the horizontal plane (the plane normal to
+    /// [`Chain::down`]); positive is below. For the paper arm this is `a4 = q2 + q3 + q4`.
+    /// Must be within ±π/2.
+    ToolPitch(f64),
+    /// Tool axis along this world direction (unit).
+    ToolAxis(Unit<Vector3<f64>>),
+}
+
+/// The sign of one joint's value, used to select an IK branch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct JointSign {
+    /// Joint index in the chain (0-based).
+    pub joint: usize,
+    /// `true`: the joint value must be > 0; `false`: < 0.
+    pub positive: bool,
+}
+
+impl JointSign {
+    /// Whether `q` is on this branch.
+    pub fn holds(&self, q: &[f64]) -> bool {
+        q.get(self.joint)
+            .is_some_and(|&v| if self.positive { v > 0.0 } else { v < 0.0 })
+    }
+}
+
+/// Which IK branch to return.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Branch {
+    /// The first solution found.
+    #[default]
+    Any,
+    /// A solution on this branch if one is found, otherwise any solution.
+    Prefer(JointSign),
+    /// Only solutions on this branch; none is [`HipsError::Unreachable`].
+    Require(JointSign),
+}
+
+/// Settings of [`Chain::solve_ik`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct IkOptions {
+    /// Orientation requirement, if any.
+    pub orientation: Option<OrientationConstraint>,
+    /// Branch selection.
+    pub branch: Branch,
+    /// The point that goes to the target, in the flange frame (m); `None` is the tool point.
+    pub point_in_flange: Option<Vector3<f64>>,
+    /// Converged when the position error is below this (m).
+    pub position_tolerance_m: f64,
+    /// Converged when the orientation error is below this (rad).
+    pub orientation_tolerance_rad: f64,
+    /// Iterations per start.
+    pub max_iterations: usize,
+    /// Extra starts after the seed.
+    pub restarts: usize,
+    /// Length (m) that one radian of orientation error counts as.
+    pub orientation_weight_m: f64,
+    /// Largest joint change per iteration (rad).
+    pub max_step_rad: f64,
+    /// A solution whose task Jacobian condition number exceeds this is flagged
+    /// [`IkSolution::near_singular`].
+    pub singular_condition: f64,
+}
+
+impl Default for IkOptions {
+    fn default() -> Self {
+        Self {
+            orientation: None,
+            branch: Branch::Any,
+            point_in_flange: None,
+            position_tolerance_m: 1e-7,
+            orientation_tolerance_rad: 1e-7,
+            max_iterations: 200,
+            restarts: 16,
+            orientation_weight_m: 0.1,
+            max_step_rad: 0.5,
+            singular_condition: 1e3,
+        }
+    }
+}
+
+impl IkOptions {
+    /// Defaults with a tool pitch (rad) below horizontal.
+    pub fn tool_pitch(pitch_rad: f64) -> Self {
+        Self {
+            orientation: Some(OrientationConstraint::ToolPitch(pitch_rad)),
+            ..Self::default()
+        }
+    }
+
+    /// The same options with `branch`.
+    pub fn with_branch(mut self, branch: Branch) -> Self {
+        self.branch = branch;
+        self
+    }
+}
+
+/// A solved IK problem.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IkSolution {
+    /// Joint values (rad), within the limits.
+    pub q: Vec<f64>,
+    /// Distance from the point to the target (m).
+    pub position_error_m: f64,
+    /// Orientation error (rad): pitch difference or angle between axes; 0 without constraint.
+    pub orientation_error_rad: f64,
+    /// Iterations used by the start that converged.
+    pub iterations: usize,
+    /// Which start converged: 0 is the seed.
+    pub start: usize,
+    /// Condition number of the weighted task Jacobian at the solution: σ₁/σₖ over the task's
+    /// k dimensions (3 position, +1 tool pitch, +2 tool axis); infinite when singular.
+    pub condition: f64,
+    /// `condition` exceeds [`IkOptions::singular_condition`]: the target is near a singular
+    /// configuration (outstretched, folded, wrist on the yaw axis); small target errors move the
+    /// joints a lot.
+    pub near_singular: bool,
+}
+
+/// Result of one DLS run.
+struct Attempt {
+    q: Vec<f64>,
+    pos_err: f64,
+    ori_err: f64,
+    cost: f64,
+    iterations: usize,
+    converged: bool,
+}
+
+fn validate_options(chain: &Chain, target: &Vector3<f64>, opts: &IkOptions) -> Result<()> {
+    for (i, v) in target.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(HipsError::NotFinite {
+                what: format!("IK target[{i}]"),
+                value: *v,
+            });
+        }
+    }
+    let positive = [
+        ("position_tolerance_m", opts.position_tolerance_m),
+        ("orientation_tolerance_rad", opts.orientation_tolerance_rad),
+        ("orientation_weight_m", opts.orientation_weight_m),
+        ("max_step_rad", opts.max_step_rad),
+        ("singular_condition", opts.singular_condition),
+    ];
+    for (name, v) in positive {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(HipsError::NotFinite {
+                what: format!("IK option {name} (must be finite and > 0)"),
+                value: v,
+            });
+        }
+    }
+    match opts.orientation {
+        Some(OrientationConstraint::ToolPitch(a))
+            if !a.is_finite() || a.abs() > std::f64::consts::FRAC_PI_2 =>
+        {
+            return Err(HipsError::NotFinite {
+                what: "IK tool pitch (must be finite, within ±π/2)".into(),
+                value: a,
+            });
+        }
+        Some(OrientationConstraint::ToolAxis(v)) if v.iter().any(|c| !c.is_finite()) => {
+            let bad = v
+                .iter()
+                .copied()
+                .find(|c| !c.is_finite())
+                .unwrap_or(f64::NAN);
+            return Err(HipsError::NotFinite {
+                what: "IK tool axis".into(),
+                value: bad,
+            });
+        }
+        _ => {}
+    }
+    if let Branch::Prefer(s) | Branch::Require(s) = opts.branch {
+        if s.joint >= chain.dof() {
+            return Err(HipsError::InvalidChain {
+                field: "IK branch joint".into(),
+                reason: format!(
+                    "joint index {} but the chain has {} joints",
+                    s.joint,
+                    chain.dof()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Radical inverse of `k` in base `b` (Halton sequence), in (0, 1).
+fn radical_inverse(mut k: usize, b: usize) -> f64 {
+    let mut f = 1.0;
+    let mut r = 0.0;
+    while k > 0 {
+        f /= b as f64;
+        r += f * (k % b) as f64;
+        k /= b;
+    }
+    r
+}
+
+const PRIMES: [usize; 12] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37];
+
+impl Chain {
+    /// Joint values that put the tool point (or [`IkOptions::point_in_flange`]) on `target_m`
+    /// (world frame, m), within the joint limits, under the options' orientation constraint and
+    /// branch. `seed` (rad, one per joint) is the first start, usually the present joints.
+    ///
+    /// Errors: [`HipsError::Unreachable`] with the distance (m) from the target to the closest
+    /// point reached when no start converges (or none on a required branch);
+    /// [`HipsError::JointCount`]/[`HipsError::NotFinite`] for a bad seed, target or option.
+    pub fn solve_ik(
+        &self,
+        target_m: &Vector3<f64>,
+        seed: &[f64],
+        opts: &IkOptions,
+    ) -> Result<IkSolution> {
+        self.check_joint_vector(seed, "IK seed")?;
+        validate_options(self, target_m, opts)?;
+        let point = opts.point_in_flange.unwrap_or(*self.tool());
+        let sign = match opts.branch {
+            Branch::Any => None,
+            Branch::Prefer(s) | Branch::Require(s) => Some(s),
+        };
+        let starts = self.ik_starts(seed, sign, opts.restarts);
+        let mut best = match self.ik_search(target_m, &point, &starts, sign, opts) {
+            Ok(sol) => return Ok(sol),
+            Err(best) => best,
+        };
+        // With an orientation constraint the weighted least squares trades orientation for
+        // position; the distance reported is to the closest point that keeps the constraint,
+        // so search again with the orientation made (nearly) hard.
+        if opts.orientation.is_some() {
+            let hard = IkOptions {
+                orientation_weight_m: opts.orientation_weight_m * 1e3,
+                max_iterations: opts.max_iterations * 2,
+                ..opts.clone()
+            };
+            match self.ik_search(target_m, &point, &starts, sign, &hard) {
+                Ok(sol) => return Ok(sol),
+                Err(b) => best = b.or(best),
+            }
+        }
+        let (distance_m, reason) = match best {
+            Some(b) => {
+                let on = sign.is_none_or(|s| s.holds(&b.q));
+                if b.converged || !on {
+                    (
+                        b.pos_err,
+                        format!(
+                            "no solution on the required branch (joint {} {}) in {} starts; closest point reached {:.4} m away",
+                            sign.map(|s| s.joint).unwrap_or(0),
+                            if sign.is_some_and(|s| s.positive) { "> 0" } else { "< 0" },
+                            opts.restarts + 1,
+                            b.pos_err
+                        ),
+                    )
+                } else {
+                    (
+                        b.pos_err,
+                        format!(
+                            "damped least squares, best of {} starts: position error {:.4} m, orientation error {:.4} rad",
+                            opts.restarts + 1,
+                            b.pos_err,
+                            b.ori_err
+                        ),
+                    )
+                }
+            }
+            None => (f64::INFINITY, "no IK start could be made".into()),
+        };
+        Err(HipsError::Unreachable {
+            target_m: [target_m.x, target_m.y, target_m.z],
+            distance_m,
+            reason,
+        })
+    }
+
+    /// Runs DLS from each start; the first accepted solution, or the best failed attempt
+    /// (on-branch attempts first, then lowest cost).
+    fn ik_search(
+        &self,
+        target: &Vector3<f64>,
+        point: &Vector3<f64>,
+        starts: &[Vec<f64>],
+        sign: Option<JointSign>,
+        opts: &IkOptions,
+    ) -> std::result::Result<IkSolution, Option<Attempt>> {
+        let mut fallback: Option<(Attempt, usize)> = None; // converged, off the preferred branch
+        let mut best_failed: Option<Attempt> = None;
+        for (k, start) in starts.iter().enumerate() {
+            let a = self.dls(target, point, start.clone(), opts);
+            let on_branch = sign.is_none_or(|s| s.holds(&a.q));
+            if a.converged && on_branch {
+                return Ok(self.finish(a, k, point, opts));
+            }
+            if a.converged && matches!(opts.branch, Branch::Prefer(_)) {
+                if fallback.is_none() {
+                    fallback = Some((a, k));
+                }
+                continue;
+            }
+            let better = match &best_failed {
+                None => true,
+                Some(b) => {
+                    let b_on = sign.is_none_or(|s| s.holds(&b.q));
+                    (on_branch && !b_on) || (on_branch == b_on && a.cost < b.cost)
+                }
+            };
+            if better {
+                best_failed = Some(a);
+            }
+        }
+        match fallback {
+            Some((a, k)) => Ok(self.finish(a, k, point, opts)),
+            None => Err(best_failed),
+        }
+    }
+
+    /// The starts: the seed (clamped into the limits), then `restarts` Halton points over the
+    /// limits; with a branch sign, the branch joint of each spread start is moved to the
+    /// branch's side.
+    fn ik_starts(&self, seed: &[f64], sign: Option<JointSign>, restarts: usize) -> Vec<Vec<f64>> {
+        let mut starts = Vec::with_capacity(restarts + 1);
+        starts.push(self.clamp_to_limits(seed));
+        for k in 1..=restarts {
+            let mut q: Vec<f64> = self
+                .joints()
+                .iter()
+                .enumerate()
+                .map(|(j, joint)| {
+                    let (lo, hi) = joint.limits().sampling_interval();
+                    lo + radical_inverse(k, PRIMES[j % PRIMES.len()]) * (hi - lo)
+                })
+                .collect();
+            if let Some(s) = sign {
+                let v = q[s.joint].abs().max(0.1);
+                q[s.joint] = if s.positive { v } else { -v };
+                let lim = self.joints()[s.joint].limits();
+                q[s.joint] = lim.clamp(q[s.joint]);
+            }
+            starts.push(q);
+        }
+        starts
+    }
+
+    /// Weighted residual (target − actual) and its Jacobian (∂actual/∂q), plus the unweighted
+    /// position and orientation errors.
+    fn ik_task(
+        &self,
+        pose: &ChainPose,
+        target: &Vector3<f64>,
+        point: &Vector3<f64>,
+        opts: &IkOptions,
+    ) -> (DVector<f64>, DMatrix<f64>, f64, f64) {
+        let n = self.dof();
+        let p = pose.point(point);
+        let jp = self.position_jacobian_at(pose, &p);
+        let dp = target - p;
+        let t = pose.world_from_flange.rotation * self.tool_axis().into_inner();
+        let w = opts.orientation_weight_m;
+        let rows = match opts.orientation {
+            None => 3,
+            Some(OrientationConstraint::ToolPitch(_)) => 4,
+            Some(OrientationConstraint::ToolAxis(_)) => 6,
+        };
+        let mut e = DVector::zeros(rows);
+        let mut j = DMatrix::zeros(rows, n);
+        e.fixed_rows_mut::<3>(0).copy_from(&dp);
+        j.view_mut((0, 0), (3, n)).copy_from(&jp);
+        let mut ori_err = 0.0;
+        match opts.orientation {
+            None => {}
+            Some(OrientationConstraint::ToolPitch(a)) => {
+                let d = self.down().into_inner();
+                let s = t.dot(&d).clamp(-1.0, 1.0);
+                e[3] = w * (a.sin() - s);
+                for i in 0..n {
+                    j[(3, i)] = w * d.dot(&pose.joint_axis(self, i).cross(&t));
+                }
+                ori_err = (s.asin() - a).abs();
+            }
+            Some(OrientationConstraint::ToolAxis(v)) => {
+                let v = v.into_inner();
+                e.fixed_rows_mut::<3>(3).copy_from(&(w * (v - t)));
+                for i in 0..n {
+                    let dt = pose.joint_axis(self, i).cross(&t);
+                    for r in 0..3 {
+                        j[(3 + r, i)] = w * dt[r];
+                    }
+                }
+                ori_err = t.cross(&v).norm().atan2(t.dot(&v));
+            }
+        }
+        (e, j, dp.norm(), ori_err)
+    }
+
+    fn ik_eval(
+        &self,
+        q: &[f64],
+        target: &Vector3<f64>,
+        point: &Vector3<f64>,
+        opts: &IkOptions,
+    ) -> Option<(DVector<f64>, DMatrix<f64>, f64, f64)> {
+        let pose = self.pose(q).ok()?;
+        Some(self.ik_task(&pose, target, point, opts))
+    }
+
+    /// One damped-least-squares run from `q`.
+    fn dls(
+        &self,
+        target: &Vector3<f64>,
+        point: &Vector3<f64>,
+        mut q: Vec<f64>,
+        opts: &IkOptions,
+    ) -> Attempt {
+        let n = self.dof();
+        let mut lambda = 1e-2;
+        let Some((mut e, mut j, mut pos_err, mut ori_err)) = self.ik_eval(&q, target, point, opts)
+        else {
+            return Attempt {
+                q,
+                pos_err: f64::INFINITY,
+                ori_err: f64::INFINITY,
+                cost: f64::INFINITY,
+                iterations: 0,
+                converged: false,
+            };
+        };
+        let mut cost = e.norm_squared();
+        let converged =
+            |p: f64, o: f64| p < opts.position_tolerance_m && o < opts.orientation_tolerance_rad;
+        let mut it = 0;
+        while it < opts.max_iterations && !converged(pos_err, ori_err) {
+            it += 1;
+            // Joints on a limit that the step would push outward are frozen, then re-solved.
+            let mut frozen = vec![false; n];
+            let mut step = DVector::zeros(n);
+            for _ in 0..=n {
+                let mut jf = j.clone();
+                for (i, f) in frozen.iter().enumerate() {
+                    if *f {
+                        jf.column_mut(i).fill(0.0);
+                    }
+                }
+                step = damped_step(jf, &e, lambda);
+                let mut changed = false;
+                for i in 0..n {
+                    let lim = self.joints()[i].limits();
+                    let at_lo = q[i] <= lim.lower && step[i] < 0.0;
+                    let at_hi = q[i] >= lim.upper && step[i] > 0.0;
+                    if !frozen[i] && (at_lo || at_hi) {
+                        frozen[i] = true;
+                        changed = true;
+                    }
+                }
+                if !changed {
+                    break;
+                }
+            }
+            let biggest = step.amax();
+            if biggest > opts.max_step_rad {
+                step *= opts.max_step_rad / biggest;
+            }
+            let trial: Vec<f64> = (0..n)
+                .map(|i| self.joints()[i].limits().clamp(q[i] + step[i]))
+                .collect();
+            match self.ik_eval(&trial, target, point, opts) {
+                Some((e2, j2, p2, o2)) if e2.norm_squared() < cost => {
+                    q = trial;
+                    e = e2;
+                    j = j2;
+                    pos_err = p2;
+                    ori_err = o2;
+                    cost = e.norm_squared();
+                    lambda = (lambda * 0.3).max(1e-9);
+                }
+                _ => {
+                    lambda *= 5.0;
+                    if lambda > 1e4 {
+                        break; // stuck in a local minimum or on the workspace boundary
+                    }
+                }
+            }
+        }
+        Attempt {
+            converged: converged(pos_err, ori_err),
+            q,
+            pos_err,
+            ori_err,
+            cost,
+            iterations: it,
+        }
+    }
+
+    fn finish(
+        &self,
+        a: Attempt,
+        start: usize,
+        point: &Vector3<f64>,
+        opts: &IkOptions,
+    ) -> IkSolution {
+        // The residual is ~0 here: the target of the task is irrelevant to the Jacobian.
+        let condition = match self.ik_eval(&a.q, &Vector3::zeros(), point, opts) {
+            Some((_, j, _, _)) => condition_number(&j, task_rank(opts)),
+            None => f64::INFINITY,
+        };
+        IkSolution {
+            near_singular: condition.is_nan() || condition > opts.singular_condition,
+            q: a.q,
+            position_error_m: a.pos_err,
+            orientation_error_rad: a.ori_err,
+            iterations: a.iterations,
+            start,
+            condition,
+        }
+    }
+}
+
+/// The damped least-squares step `Σ σᵢ/(σᵢ² + λ²) vᵢ uᵢᵀ e` from the SVD of `j`: directions
+/// with σ = 0 (a joint that does not move the task) get no step at all.
+fn damped_step(j: DMatrix<f64>, e: &DVector<f64>, lambda: f64) -> DVector<f64> {
+    let n = j.ncols();
+    let svd = j.svd(true, true);
+    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
+        return DVector::zeros(n);
+    };
+    let ue = u.transpose() * e;
+    let mut scaled = DVector::zeros(svd.singular_values.len());
+    for (i, s) in svd.singular_values.iter().enumerate() {
+        scaled[i] = s / (s * s + lambda * lambda) * ue[i];
+    }
+    v_t.transpose() * scaled
+}
+
+/// Number of task dimensions an orientation constraint adds: 3 for position, +1 for a tool
+/// pitch, +2 for a tool axis (a direction has two degrees of freedom).
+fn task_rank(opts: &IkOptions) -> usize {
+    match opts.orientation {
+        None => 3,
+        Some(OrientationConstraint::ToolPitch(_)) => 4,
+        Some(OrientationConstraint::ToolAxis(_)) => 5,
+    }
+}
+
+/// σ₁/σₖ of `j`, over its `k` largest singular values; infinite if σₖ is 0. `k` is capped at
+/// min(rows, cols).
+pub fn condition_number(j: &DMatrix<f64>, k: usize) -> f64 {
+    let mut sv: Vec<f64> = j.clone().singular_values().iter().copied().collect();
+    sv.sort_by(|a, b| b.total_cmp(a));
+    let k = k.min(sv.len());
+    if k == 0 {
+        return f64::INFINITY;
+    }
+    let (max, min) = (sv[0], sv[k - 1]);
+    if min <= 0.0 || !min.is_finite() {
+        f64::INFINITY
+    } else {
+        max / min
+    }
+}
