@@ -13,5 +13,6 @@ pub mod camera;
 pub mod dataset;
 pub mod error;
 pub mod hardware;
+pub mod kinematics;
 
 pub use error::{HipsError, Result};
