@@ -20,6 +20,38 @@ pub enum HipsError {
         /// What is wrong with it.
         reason: String,
     },
+    /// Data that cannot determine what was asked of them (too few samples, points on a line or
+    /// a plane, points behind the camera, a rank-deficient problem, collinear cues).
+    #[error("degenerate data: {reason}")]
+    DegenerateData {
+        /// What makes the data degenerate, with the numbers that show it.
+        reason: String,
+    },
+    /// An iterative estimate that did not converge or ended in a numerical failure.
+    #[error("{what} failed: {reason}")]
+    FitFailed {
+        /// Which estimate (e.g. "static fit of camera 0").
+        what: String,
+        /// Why it stopped.
+        reason: String,
+    },
+    /// An option or configuration value outside its valid range.
+    #[error("invalid setting {what}: {reason}")]
+    InvalidSetting {
+        /// Which setting.
+        what: String,
+        /// What is wrong with its value.
+        reason: String,
+    },
+    /// An error from a hardware driver (arm, cameras, tracker), with what was being done.
+    #[error("hardware error while {what}: {source}")]
+    Hardware {
+        /// What the loop was doing (e.g. "moving to preplan pose 3").
+        what: String,
+        /// The driver's own error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync + 'static>,
+    },
 }
 
 /// Result alias of the `hips` crate.

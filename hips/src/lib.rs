@@ -10,6 +10,8 @@
 
 pub mod camera;
 pub mod error;
+pub mod estimate;
 pub mod hardware;
+pub mod target_frame;
 
 pub use error::{HipsError, Result};
