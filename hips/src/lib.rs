@@ -12,6 +12,7 @@ pub mod camera;
 pub mod error;
 pub mod estimate;
 pub mod hardware;
+pub mod planner;
 pub mod target_frame;
 
 pub use error::{HipsError, Result};
