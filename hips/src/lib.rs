@@ -15,4 +15,7 @@ pub mod hardware;
 pub mod planner;
 pub mod target_frame;
 
+#[cfg(test)]
+mod testutil;
+
 pub use error::{HipsError, Result};

@@ -5,13 +5,21 @@
 //! `docs/conventions.md`.
 
 pub mod dlt;
+pub mod model_params;
+pub mod online;
 pub mod problem;
 pub mod robust;
 pub mod sample;
+pub mod static_fit;
 pub mod weights;
 
+#[cfg(test)]
+mod fit_tests;
+
 pub use dlt::{cahv_from_projection, dlt_cahv, dlt_projection_matrix};
+pub use online::OnlineEstimator;
 pub use problem::{LmSettings, ParamModel};
 pub use robust::{OutlierRejection, RobustLoss};
 pub use sample::Sample;
+pub use static_fit::{initial_model, static_fit, FitOptions, FitResult};
 pub use weights::{TransitionWeights, WeightPolicy};
