@@ -195,3 +195,9 @@ impl CameraModel {
         }
     }
 }
+
+pub mod file;
+pub mod triangulate;
+mod world_scale;
+
+pub use file::ModelFile;

@@ -155,3 +155,11 @@ pub fn random_point<R: rand::Rng>(
     let dir = ang.cos() * o + ang.sin() * (az.cos() * u + az.sin() * w);
     m.c + range * dir
 }
+
+/// A fresh empty folder under the system temp dir, unique to this process and `tag`.
+pub fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hips-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}

@@ -1,0 +1,353 @@
+//! The HIPS loop, written once over the hardware traits ([`Arm`], [`StereoCamera`],
+//! [`FiducialTracker`]) and a nominal [`Kinematics`]: the preplanned trajectory, the Static
+//! HIPS fit, and the On-Line HIPS approach to a target (paper §2).
+//!
+//! A fiducial that the tracker does not see, or reports as ambiguous, gives no sample (the
+//! reason is logged); an arm or camera error stops the loop with
+//! [`HipsError::Hardware`] saying what was being done.
+
+use std::time::Duration;
+
+use nalgebra::{Vector2, Vector3};
+
+use crate::camera::CameraModel;
+use crate::error::{HipsError, Result};
+use crate::estimate::{static_fit, FitOptions, FitResult, OnlineEstimator, Sample, WeightPolicy};
+use crate::hardware::{Arm, FiducialTracker, StereoCamera};
+use crate::planner::{subdivide, Kinematics, PlannerSettings};
+use crate::target::{Target, TargetEstimate};
+
+/// One stop of the arm: the joints read back at rest and the fiducial pixel in each camera,
+/// `None` where it was not seen.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    /// Joint angles read at rest after the move (rad).
+    pub joints: Vec<f64>,
+    /// Fiducial pixel per camera `[left, right]` (px), `None` when not seen.
+    pub pixels: [Option<Vector2<f64>>; 2],
+    /// Why a camera gave no pixel (tracker error text), per camera.
+    pub misses: [Option<String>; 2],
+}
+
+/// Settings of the loop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopSettings {
+    /// Time allowed for each arm move.
+    pub move_timeout: Duration,
+    /// Options of the camera fits (static and on-line).
+    pub fit: FitOptions,
+    /// Weights of eq. 2.
+    pub policy: WeightPolicy,
+    /// The transition trajectory.
+    pub planner: PlannerSettings,
+    /// Tool axis to ask the IK for (world, unit), if any.
+    pub tool_axis: Option<Vector3<f64>>,
+}
+
+impl Default for LoopSettings {
+    fn default() -> Self {
+        Self {
+            move_timeout: Duration::from_secs(10),
+            fit: FitOptions::default(),
+            policy: WeightPolicy::paper(),
+            planner: PlannerSettings::default(),
+            tool_axis: None,
+        }
+    }
+}
+
+/// The log of one approach step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepLog {
+    /// Step number j (1 … N).
+    pub step: usize,
+    /// The Cartesian goal of this step (world, m).
+    pub goal_m: Vector3<f64>,
+    /// Joints read back after the move (rad).
+    pub joints: Vec<f64>,
+    /// Number of joint moves the step was subdivided into.
+    pub moves: usize,
+    /// Whether the fiducial gave a sample, per camera.
+    pub sampled: [bool; 2],
+    /// Newest sample's residual with the refitted model (px), per camera.
+    pub newest_residual_px: [Option<f64>; 2],
+    /// RMS of the refit (px), per camera (when refitted).
+    pub rms_px: [Option<f64>; 2],
+    /// The target estimate after the refit.
+    pub target: TargetEstimate,
+    /// How far the target estimate moved in this step (m).
+    pub target_change_m: f64,
+}
+
+/// The outcome of an approach.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ApproachReport {
+    /// The final joint angles read back (rad).
+    pub final_joints: Vec<f64>,
+    /// The final target estimate.
+    pub target: TargetEstimate,
+    /// Per-step log.
+    pub steps: Vec<StepLog>,
+    /// Transition samples obtained, per camera.
+    pub samples: [usize; 2],
+    /// Whether the stop rule ended the approach before all N steps.
+    pub stopped_early: bool,
+}
+
+/// The HIPS loop over one arm, one stereo pair, one tracker and the nominal kinematics.
+pub struct HipsLoop<A, C, T, K> {
+    /// The arm.
+    pub arm: A,
+    /// The stereo cameras.
+    pub cameras: C,
+    /// The fiducial tracker.
+    pub tracker: T,
+    /// The nominal kinematics.
+    pub kinematics: K,
+    /// Settings.
+    pub settings: LoopSettings,
+    nominal: Option<[CameraModel; 2]>,
+    models: Option<[CameraModel; 2]>,
+    preplan: Vec<Observation>,
+    fits: Option<[FitResult; 2]>,
+}
+
+fn hw<E: std::error::Error + Send + Sync + 'static>(what: String) -> impl FnOnce(E) -> HipsError {
+    move |e| HipsError::Hardware {
+        what,
+        source: Box::new(e),
+    }
+}
+
+impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, T, K> {
+    /// A loop with no camera models yet (the static fit then starts from the DLT).
+    pub fn new(arm: A, cameras: C, tracker: T, kinematics: K, settings: LoopSettings) -> Self {
+        Self {
+            arm,
+            cameras,
+            tracker,
+            kinematics,
+            settings,
+            nominal: None,
+            models: None,
+            preplan: Vec::new(),
+            fits: None,
+        }
+    }
+
+    /// Nominal models `[left, right]`: used to predict the fiducial and to start the fit.
+    pub fn with_nominal_models(mut self, models: [CameraModel; 2]) -> Self {
+        self.models = Some(models.clone());
+        self.nominal = Some(models);
+        self
+    }
+
+    /// The current models `[left, right]` (fitted, else nominal).
+    pub fn models(&self) -> Option<&[CameraModel; 2]> {
+        self.models.as_ref()
+    }
+
+    /// The static fits, after [`HipsLoop::static_fit`].
+    pub fn fits(&self) -> Option<&[FitResult; 2]> {
+        self.fits.as_ref()
+    }
+
+    /// The preplan observations so far.
+    pub fn preplan(&self) -> &[Observation] {
+        &self.preplan
+    }
+
+    /// Capture a pair and look for the fiducial near where the current models put the nominal
+    /// FK of `joints`.
+    pub fn observe(&mut self, joints: Vec<f64>, what: &str) -> Result<Observation> {
+        let frame = self
+            .cameras
+            .capture()
+            .map_err(hw(format!("capturing images {what}")))?;
+        let p = self.kinematics.fiducial_position(&joints)?;
+        let mut pixels = [None, None];
+        let mut misses = [None, None];
+        for (k, image) in [&frame.left.image, &frame.right.image]
+            .into_iter()
+            .enumerate()
+        {
+            let predicted = self.models.as_ref().and_then(|m| m[k].project(&p).ok());
+            match self.tracker.find(image, predicted) {
+                Ok(Some(d)) if d.center.iter().all(|x| x.is_finite()) => pixels[k] = Some(d.center),
+                Ok(Some(_)) => misses[k] = Some("detection centre is not finite".into()),
+                Ok(None) => misses[k] = Some("fiducial not seen".into()),
+                Err(e) => misses[k] = Some(format!("tracker: {e}")),
+            }
+        }
+        Ok(Observation {
+            joints,
+            pixels,
+            misses,
+        })
+    }
+
+    fn move_to(&mut self, goal: &[f64], what: &str) -> Result<Vec<f64>> {
+        if goal.len() != self.arm.joint_count() {
+            return Err(HipsError::InvalidSetting {
+                what: format!("joint goal {what}"),
+                reason: format!(
+                    "{} joints given, the arm has {}",
+                    goal.len(),
+                    self.arm.joint_count()
+                ),
+            });
+        }
+        if let Some((i, x)) = goal.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(HipsError::NotFinite {
+                what: format!("joint {i} of the goal {what}"),
+                value: *x,
+            });
+        }
+        let timeout = self.settings.move_timeout;
+        self.arm
+            .move_to(goal, timeout)
+            .map_err(hw(format!("moving {what}")))
+    }
+
+    /// Run the preplanned trajectory: move to each pose, read the joints back, observe.
+    /// Returns all observations (also kept for [`HipsLoop::static_fit`]).
+    pub fn run_preplan(&mut self, poses: &[Vec<f64>]) -> Result<Vec<Observation>> {
+        self.preplan.clear();
+        for (i, pose) in poses.iter().enumerate() {
+            let what = format!("to preplan pose {i}");
+            let joints = self.move_to(pose, &what)?;
+            let obs = self.observe(joints, &what)?;
+            self.preplan.push(obs);
+        }
+        Ok(self.preplan.clone())
+    }
+
+    /// Per-camera samples (nominal FK point, pixel) of observations.
+    pub fn samples_of(&self, observations: &[Observation]) -> Result<[Vec<Sample>; 2]> {
+        let mut out = [Vec::new(), Vec::new()];
+        for o in observations {
+            let p = self.kinematics.fiducial_position(&o.joints)?;
+            for (k, px) in o.pixels.iter().enumerate() {
+                if let Some(q) = px {
+                    out[k].push(Sample::new(p, *q));
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Static HIPS: fit both cameras to the preplan samples (eq. 1), from the nominal models
+    /// when given, else from the DLT.
+    pub fn static_fit(&mut self) -> Result<[FitResult; 2]> {
+        let samples = self.samples_of(&self.preplan)?;
+        let mut fits = Vec::with_capacity(2);
+        for (k, s) in samples.iter().enumerate() {
+            let start = self.nominal.as_ref().map(|m| &m[k]);
+            let fit = static_fit(s, start, &self.settings.fit).map_err(|e| match e {
+                HipsError::DegenerateData { reason } => HipsError::DegenerateData {
+                    reason: format!("camera {k}: {reason}"),
+                },
+                other => other,
+            })?;
+            fits.push(fit);
+        }
+        let fits: [FitResult; 2] = [fits[0].clone(), fits[1].clone()];
+        self.models = Some([fits[0].model.clone(), fits[1].model.clone()]);
+        self.fits = Some(fits.clone());
+        Ok(fits)
+    }
+
+    /// On-Line HIPS approach to `target`: N goals from the standoff to the target estimate;
+    /// at each, move (subdivided), sample where the fiducial is seen, refit eq. 2, re-target.
+    /// Finally re-triangulate and command the IK solution of the final estimate.
+    pub fn approach(&mut self, target: &Target) -> Result<ApproachReport> {
+        self.settings.planner.validate()?;
+        let fits = self.fits.clone().ok_or_else(|| HipsError::InvalidSetting {
+            what: "approach".into(),
+            reason: "run the preplan and the static fit first".into(),
+        })?;
+        let samples = self.samples_of(&self.preplan)?;
+        let mut est: Vec<OnlineEstimator> = Vec::with_capacity(2);
+        for (k, fit) in fits.iter().enumerate() {
+            est.push(OnlineEstimator::from_static(
+                samples[k].clone(),
+                fit.clone(),
+                self.settings.policy,
+                self.settings.fit.clone(),
+            )?);
+        }
+        let planner = self.settings.planner;
+        let axis = self.settings.tool_axis;
+        let mut current = self
+            .arm
+            .read_joints()
+            .map_err(hw("reading the joints before the approach".to_string()))?;
+        let mut estimate = target.resolve([est[0].model(), est[1].model()])?;
+        let standoff = planner.standoff(estimate.frame.as_ref())?;
+        let mut steps = Vec::new();
+        let mut got = [0usize; 2];
+        let mut stopped_early = false;
+        for j in 1..=planner.steps {
+            let goal = planner.goal(j, &estimate.point, &standoff);
+            let q_goal = self.kinematics.inverse(&goal, axis.as_ref(), &current)?;
+            let moves = subdivide(&current, &q_goal, planner.max_joint_step_rad)?;
+            for (m, q) in moves.iter().enumerate() {
+                current = self.move_to(q, &format!("on approach step {j} (move {m})"))?;
+            }
+            let obs = self.observe(current.clone(), &format!("at approach step {j}"))?;
+            let p = self.kinematics.fiducial_position(&obs.joints)?;
+            let mut sampled = [false; 2];
+            let mut newest = [None, None];
+            let mut rms = [None, None];
+            for k in 0..2 {
+                if let Some(q) = obs.pixels[k] {
+                    est[k].add(Sample::new(p, q))?;
+                    sampled[k] = true;
+                    got[k] += 1;
+                    let fit = est[k].refit()?;
+                    rms[k] = Some(fit.rms_px);
+                    newest[k] = fit.residuals_px.last().copied().flatten().map(|r| r.norm());
+                }
+            }
+            let new_estimate = target.resolve([est[0].model(), est[1].model()])?;
+            let change = (new_estimate.point - estimate.point).norm();
+            estimate = new_estimate;
+            let worst_newest = match (newest[0], newest[1]) {
+                (Some(a), Some(b)) => Some(a.max(b)),
+                _ => None,
+            };
+            steps.push(StepLog {
+                step: j,
+                goal_m: goal,
+                joints: current.clone(),
+                moves: moves.len(),
+                sampled,
+                newest_residual_px: newest,
+                rms_px: rms,
+                target: estimate.clone(),
+                target_change_m: change,
+            });
+            if j < planner.steps && planner.should_stop(worst_newest, Some(change)) {
+                stopped_early = true;
+                break;
+            }
+        }
+        let q_final = self
+            .kinematics
+            .inverse(&estimate.point, axis.as_ref(), &current)?;
+        for (m, q) in subdivide(&current, &q_final, planner.max_joint_step_rad)?
+            .iter()
+            .enumerate()
+        {
+            current = self.move_to(q, &format!("to the final target (move {m})"))?;
+        }
+        self.models = Some([est[0].model().clone(), est[1].model().clone()]);
+        Ok(ApproachReport {
+            final_joints: current,
+            target: estimate,
+            steps,
+            samples: got,
+            stopped_early,
+        })
+    }
+}

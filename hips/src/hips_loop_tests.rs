@@ -1,0 +1,242 @@
+//! The HIPS loop on tiny hand-written mocks of the hardware traits: a gantry arm whose true
+//! geometry differs from the nominal one by a scale and an offset, cameras that tell the
+//! tracker which of them an image came from, and a tracker that projects the true fiducial.
+
+use std::cell::RefCell;
+use std::rc::Rc;
+use std::time::Duration;
+
+use image::GrayImage;
+use nalgebra::{Vector2, Vector3};
+
+use crate::camera::CameraModel;
+use crate::error::{HipsError, Result};
+use crate::hardware::{Arm, Detection, FiducialTracker, Frame, StereoCamera, StereoFrame};
+use crate::hips_loop::{HipsLoop, LoopSettings};
+use crate::planner::Kinematics;
+use crate::target::Target;
+use crate::testutil::{inside, left_truth, right_truth};
+
+#[derive(Debug, thiserror::Error)]
+#[error("mock hardware: {0}")]
+struct MockError(String);
+
+/// The truth of the simulated world shared by the mocks.
+struct World {
+    joints: Vec<f64>,
+    moves: usize,
+    fail_on_move: Option<usize>,
+    /// Camera 1 does not see the fiducial on these observation numbers.
+    right_blind: Vec<usize>,
+    /// The tracker reports an ambiguity on camera 0 on these observation numbers.
+    left_ambiguous: Vec<usize>,
+    observations: usize,
+}
+
+/// True fiducial/tool position of the gantry: 2 % scale and an offset against nominal.
+fn true_tool(q: &[f64]) -> Vector3<f64> {
+    Vector3::new(q[0], q[1], q[2]) * 1.02 + Vector3::new(0.01, -0.005, 0.008)
+}
+
+struct MockArm(Rc<RefCell<World>>);
+impl Arm for MockArm {
+    type Error = MockError;
+    fn joint_count(&self) -> usize {
+        3
+    }
+    fn read_joints(&mut self) -> std::result::Result<Vec<f64>, MockError> {
+        Ok(self.0.borrow().joints.clone())
+    }
+    fn move_to(
+        &mut self,
+        goal: &[f64],
+        _timeout: Duration,
+    ) -> std::result::Result<Vec<f64>, MockError> {
+        let mut w = self.0.borrow_mut();
+        if w.fail_on_move == Some(w.moves) {
+            return Err(MockError(format!("servo 2 overload at move {}", w.moves)));
+        }
+        w.moves += 1;
+        w.joints = goal.to_vec();
+        Ok(w.joints.clone())
+    }
+    fn stop(&mut self) -> std::result::Result<(), MockError> {
+        Ok(())
+    }
+}
+
+struct MockCameras;
+impl StereoCamera for MockCameras {
+    type Error = MockError;
+    fn capture(&mut self) -> std::result::Result<StereoFrame, MockError> {
+        let f = |v: u8| Frame {
+            image: GrayImage::from_pixel(1, 1, image::Luma([v])),
+            timestamp: Duration::ZERO,
+            sequence: 0,
+        };
+        Ok(StereoFrame {
+            left: f(0),
+            right: f(1),
+        })
+    }
+}
+
+struct MockTracker(Rc<RefCell<World>>, [CameraModel; 2]);
+impl FiducialTracker for MockTracker {
+    type Error = MockError;
+    fn find(
+        &mut self,
+        image: &GrayImage,
+        _predicted: Option<Vector2<f64>>,
+    ) -> std::result::Result<Option<Detection>, MockError> {
+        let cam = image.get_pixel(0, 0)[0] as usize;
+        let mut w = self.0.borrow_mut();
+        let n = w.observations;
+        if cam == 1 {
+            w.observations += 1;
+        }
+        if cam == 0 && w.left_ambiguous.contains(&n) {
+            return Err(MockError("two tags with the same id".into()));
+        }
+        if cam == 1 && w.right_blind.contains(&n) {
+            return Ok(None);
+        }
+        let p = true_tool(&w.joints);
+        Ok(self.1[cam]
+            .project(&p)
+            .ok()
+            .filter(inside)
+            .map(|q| Detection {
+                id: Some(0),
+                center: q,
+                corners: None,
+                margin: 50.0,
+            }))
+    }
+}
+
+/// Nominal gantry kinematics: the tool is at q.
+struct Gantry;
+impl Kinematics for Gantry {
+    fn dof(&self) -> usize {
+        3
+    }
+    fn fiducial_position(&self, q: &[f64]) -> Result<Vector3<f64>> {
+        Ok(Vector3::new(q[0], q[1], q[2]))
+    }
+    fn inverse(
+        &self,
+        t: &Vector3<f64>,
+        _axis: Option<&Vector3<f64>>,
+        _seed: &[f64],
+    ) -> Result<Vec<f64>> {
+        Ok(vec![t[0], t[1], t[2]])
+    }
+}
+
+fn preplan_poses() -> Vec<Vec<f64>> {
+    let mut poses = Vec::new();
+    for i in 0..4 {
+        for j in 0..5 {
+            for k in 0..2 {
+                poses.push(vec![
+                    0.42 + 0.08 * i as f64 + 0.01 * k as f64,
+                    -0.16 + 0.08 * j as f64,
+                    0.08 + 0.15 * k as f64 + 0.01 * j as f64,
+                ]);
+            }
+        }
+    }
+    poses
+}
+
+fn world() -> Rc<RefCell<World>> {
+    Rc::new(RefCell::new(World {
+        joints: vec![0.5, 0.0, 0.1],
+        moves: 0,
+        fail_on_move: None,
+        right_blind: Vec::new(),
+        left_ambiguous: Vec::new(),
+        observations: 0,
+    }))
+}
+
+type MockLoop = HipsLoop<MockArm, MockCameras, MockTracker, Gantry>;
+
+fn make_loop(w: &Rc<RefCell<World>>) -> MockLoop {
+    let truth = [left_truth(), right_truth()];
+    let settings = LoopSettings {
+        fit: crate::estimate::FitOptions::default(),
+        ..LoopSettings::default()
+    };
+    HipsLoop::new(
+        MockArm(w.clone()),
+        MockCameras,
+        MockTracker(w.clone(), truth.clone()),
+        Gantry,
+        settings,
+    )
+    .with_nominal_models(truth)
+}
+
+#[test]
+fn loop_puts_the_tool_on_an_image_target_despite_the_kinematic_error() {
+    let w = world();
+    let mut hips = make_loop(&w);
+    let obs = hips.run_preplan(&preplan_poses()).unwrap();
+    assert_eq!(obs.len(), 40);
+    assert!(obs.iter().all(|o| o.pixels.iter().all(|p| p.is_some())));
+    let fits = hips.static_fit().unwrap();
+    assert!(fits[0].rms_px < 1e-5 && fits[1].rms_px < 1e-5);
+
+    // The target is a point of the true world, seen without noise.
+    let target_true = Vector3::new(0.55, 0.03, 0.22);
+    let px = [
+        left_truth().project(&target_true).unwrap(),
+        right_truth().project(&target_true).unwrap(),
+    ];
+    // Flight standard: nominal cameras, nominal IK — off by the kinematic error.
+    let nominal_point = Target::Image(px)
+        .resolve([&left_truth(), &right_truth()])
+        .unwrap()
+        .point;
+    let standard_error =
+        (true_tool(&[nominal_point[0], nominal_point[1], nominal_point[2]]) - target_true).norm();
+    assert!(standard_error > 0.01, "{standard_error}");
+
+    {
+        let mut wm = w.borrow_mut();
+        wm.right_blind = vec![45, 50];
+        wm.left_ambiguous = vec![47];
+    }
+    let report = hips.approach(&Target::Image(px)).unwrap();
+    assert_eq!(report.steps.len(), 20);
+    assert_eq!(report.samples, [19, 18]);
+    assert!(!report.steps[5].sampled[1]);
+    let error = (true_tool(&report.final_joints) - target_true).norm();
+    assert!(
+        error < 1e-5,
+        "HIPS error {error} m vs standard {standard_error} m"
+    );
+    assert!(report.steps.iter().all(|s| s.moves >= 1));
+}
+
+#[test]
+fn hardware_errors_say_what_was_being_done() {
+    let w = world();
+    w.borrow_mut().fail_on_move = Some(3);
+    let mut hips = make_loop(&w);
+    let e = hips.run_preplan(&preplan_poses()).unwrap_err();
+    match &e {
+        HipsError::Hardware { what, source } => {
+            assert!(what.contains("preplan pose 3"), "{what}");
+            assert!(source.to_string().contains("servo 2"), "{source}");
+        }
+        other => panic!("unexpected {other}"),
+    }
+    // Approach before any fit is refused.
+    let w = world();
+    let mut hips = make_loop(&w);
+    let t = Target::Image([Vector2::new(300.0, 200.0), Vector2::new(250.0, 200.0)]);
+    assert!(hips.approach(&t).is_err());
+}
