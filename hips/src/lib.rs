@@ -13,6 +13,7 @@ pub mod error;
 pub mod estimate;
 pub mod hardware;
 pub mod hips_loop;
+pub mod kinematics;
 pub mod planner;
 pub mod target;
 pub mod target_frame;
