@@ -12,7 +12,18 @@ pub mod backlash;
 pub mod camera;
 pub mod dataset;
 pub mod error;
+pub mod estimate;
 pub mod hardware;
+pub mod hips_loop;
 pub mod kinematics;
+pub mod planner;
+pub mod target;
+pub mod target_frame;
+pub mod uncertainty;
+
+#[cfg(test)]
+mod hips_loop_tests;
+#[cfg(test)]
+mod testutil;
 
 pub use error::{HipsError, Result};
