@@ -9,4 +9,60 @@ pub enum MockError {
     /// A fault injected on purpose by a test or a fault plan.
     #[error("injected fault: {0}")]
     Injected(String),
+    /// A tag id whose code word is not embedded.
+    #[error("tag36h11 id {id} is not embedded (ids 0..{available} are)")]
+    UnknownTag {
+        /// The requested id.
+        id: u32,
+        /// How many ids are embedded.
+        available: u32,
+    },
+    /// A value that must be finite was NaN or infinite.
+    #[error("{what} is not finite ({value})")]
+    NotFinite {
+        /// Where the value came from.
+        what: String,
+        /// The offending value.
+        value: f64,
+    },
+    /// A goal or configuration with the wrong number of joints.
+    #[error("{what}: expected {expected} joints, got {got}")]
+    JointCount {
+        /// What had the wrong length.
+        what: String,
+        /// Joints of the simulated arm.
+        expected: usize,
+        /// Length given.
+        got: usize,
+    },
+    /// A goal outside a joint's limits; refused before anything moved.
+    #[error("joint {joint} goal {goal_rad} rad is outside its limits [{min_rad}, {max_rad}] rad")]
+    JointLimit {
+        /// Joint index (0-based, chain order).
+        joint: usize,
+        /// The refused goal (rad).
+        goal_rad: f64,
+        /// Lower limit (rad).
+        min_rad: f64,
+        /// Upper limit (rad).
+        max_rad: f64,
+    },
+    /// A move that did not arrive within its timeout (simulated time).
+    #[error("move {move_index} timed out after {timeout_s} s (needed {needed_s} s): {reason}")]
+    Timeout {
+        /// 0-based index of the move on this arm.
+        move_index: usize,
+        /// The timeout given (s).
+        timeout_s: f64,
+        /// The time the move would have needed (s); infinite for a stall.
+        needed_s: f64,
+        /// Why.
+        reason: String,
+    },
+    /// A simulator configuration that cannot be used.
+    #[error("invalid simulator configuration: {0}")]
+    Config(String),
+    /// An error from the HIPS core (camera model, kinematics).
+    #[error(transparent)]
+    Hips(#[from] hips::HipsError),
 }
