@@ -1,0 +1,220 @@
+//! Ray-casting rasteriser: every pixel is supersampled, each sub-pixel is unprojected through
+//! the camera model and the ray is shaded by the [`Scene`]. Distortion is therefore exact.
+//!
+//! Speed: pixels inside regions of interest (the projected fiducial plate and target board,
+//! with a margin) are supersampled; elsewhere either one ray per pixel (cached once per camera)
+//! or a flat value is used.
+
+use nalgebra::{Vector2, Vector3};
+
+use super::scene::Scene;
+
+/// The geometry a renderer needs from a camera model (world frame, metres; pixels per
+/// `docs/conventions.md`).
+pub trait RayModel {
+    /// Image size (columns, rows).
+    fn image_size(&self) -> (u32, u32);
+    /// Ray (origin, unit direction) of pixel `q`, or `None` where the model has none.
+    fn ray(&self, q: &Vector2<f64>) -> Option<(Vector3<f64>, Vector3<f64>)>;
+    /// Pixel of world point `p`, or `None` when it does not project.
+    fn pixel(&self, p: &Vector3<f64>) -> Option<Vector2<f64>>;
+}
+
+/// What is drawn outside the regions of interest.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outside {
+    /// One ray per pixel through its centre (rays cached per camera).
+    SingleSample,
+    /// A constant reflectance, nothing is traced.
+    Flat(f64),
+}
+
+/// Rendering options.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RenderSettings {
+    /// Sub-pixels per pixel side (1 = no anti-aliasing, 3 = 9 rays per pixel).
+    pub supersample: u32,
+    /// Margin around the projected objects' bounding boxes (px).
+    pub roi_margin_px: f64,
+    /// What to draw outside the regions of interest.
+    pub outside: Outside,
+}
+
+impl Default for RenderSettings {
+    /// 3 × 3 supersampling in a 4 px margin, one ray per pixel elsewhere.
+    fn default() -> Self {
+        Self {
+            supersample: 3,
+            roi_margin_px: 4.0,
+            outside: Outside::SingleSample,
+        }
+    }
+}
+
+/// An inclusive pixel rectangle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Roi {
+    /// First column.
+    pub x0: u32,
+    /// First row.
+    pub y0: u32,
+    /// Last column.
+    pub x1: u32,
+    /// Last row.
+    pub y1: u32,
+}
+
+impl Roi {
+    fn contains(&self, x: u32, y: u32) -> bool {
+        x >= self.x0 && x <= self.x1 && y >= self.y0 && y <= self.y1
+    }
+}
+
+/// Bounding box (with `margin_px`) of the projections of `points`, clipped to the image;
+/// `None` if no point projects or the box misses the image.
+pub fn bounding_roi<M: RayModel>(
+    model: &M,
+    points: &[Vector3<f64>],
+    margin_px: f64,
+) -> Option<Roi> {
+    let (w, h) = model.image_size();
+    let px: Vec<Vector2<f64>> = points.iter().filter_map(|p| model.pixel(p)).collect();
+    if px.is_empty() || px.len() < points.len() {
+        // A corner that does not project: cannot bound reliably, take the whole image.
+        return (!px.is_empty()).then_some(Roi {
+            x0: 0,
+            y0: 0,
+            x1: w.saturating_sub(1),
+            y1: h.saturating_sub(1),
+        });
+    }
+    let (mut lo, mut hi) = (px[0], px[0]);
+    for p in &px {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let x0 = (lo.x - margin_px).floor().max(0.0);
+    let y0 = (lo.y - margin_px).floor().max(0.0);
+    let x1 = (hi.x + margin_px).ceil().min(f64::from(w) - 1.0);
+    let y1 = (hi.y + margin_px).ceil().min(f64::from(h) - 1.0);
+    (x0 <= x1 && y0 <= y1).then_some(Roi {
+        x0: x0 as u32,
+        y0: y0 as u32,
+        x1: x1 as u32,
+        y1: y1 as u32,
+    })
+}
+
+/// A pixel-centre ray (origin, unit direction), stored compactly.
+type CachedRay = (Vector3<f32>, Vector3<f32>);
+
+/// Renders scenes for one camera model; keeps the per-pixel ray cache.
+pub struct Renderer<M: RayModel> {
+    model: M,
+    settings: RenderSettings,
+    centre_rays: Option<Vec<Option<CachedRay>>>,
+}
+
+impl<M: RayModel> Renderer<M> {
+    /// A renderer for `model`.
+    pub fn new(model: M, settings: RenderSettings) -> Self {
+        Self {
+            model,
+            settings,
+            centre_rays: None,
+        }
+    }
+
+    /// The camera model.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+
+    /// The regions of interest of `scene`: fiducial plate and target board.
+    pub fn rois(&self, scene: &Scene) -> Vec<Roi> {
+        let m = self.settings.roi_margin_px;
+        let mut out = Vec::new();
+        if let Some(f) = &scene.fiducial {
+            out.extend(bounding_roi(&self.model, &f.plate_corners(), m));
+        }
+        if let Some(b) = &scene.board {
+            out.extend(bounding_roi(&self.model, &b.corners(), m));
+        }
+        out
+    }
+
+    fn supersampled(&self, scene: &Scene, x: u32, y: u32) -> f64 {
+        let n = self.settings.supersample.max(1);
+        let mut sum = 0.0;
+        let mut count = 0u32;
+        for j in 0..n {
+            for i in 0..n {
+                let q = Vector2::new(
+                    f64::from(x) - 0.5 + (f64::from(i) + 0.5) / f64::from(n),
+                    f64::from(y) - 0.5 + (f64::from(j) + 0.5) / f64::from(n),
+                );
+                if let Some((o, d)) = self.model.ray(&q) {
+                    sum += scene.shade(&o, &d);
+                    count += 1;
+                }
+            }
+        }
+        if count == 0 {
+            scene.sky
+        } else {
+            sum / f64::from(count)
+        }
+    }
+
+    fn ensure_cache(&mut self) {
+        if self.centre_rays.is_some() {
+            return;
+        }
+        let (w, h) = self.model.image_size();
+        let mut rays = Vec::with_capacity((w * h) as usize);
+        for y in 0..h {
+            for x in 0..w {
+                let q = Vector2::new(f64::from(x), f64::from(y));
+                rays.push(
+                    self.model
+                        .ray(&q)
+                        .map(|(o, d)| (o.cast::<f32>(), d.cast::<f32>())),
+                );
+            }
+        }
+        self.centre_rays = Some(rays);
+    }
+
+    /// Reflectance image of `scene` (row-major, `w·h` values in 0…1).
+    pub fn render(&mut self, scene: &Scene) -> Vec<f64> {
+        let (w, h) = self.model.image_size();
+        let rois = self.rois(scene);
+        if self.settings.outside == Outside::SingleSample {
+            self.ensure_cache();
+        }
+        let mut out = vec![0.0; (w * h) as usize];
+        for y in 0..h {
+            for x in 0..w {
+                let idx = (y * w + x) as usize;
+                out[idx] = if rois.iter().any(|r| r.contains(x, y)) {
+                    self.supersampled(scene, x, y)
+                } else {
+                    match self.settings.outside {
+                        Outside::Flat(v) => v,
+                        Outside::SingleSample => self
+                            .centre_rays
+                            .as_ref()
+                            .and_then(|c| c[idx])
+                            .map(|(o, d)| scene.shade(&o.cast::<f64>(), &d.cast::<f64>()))
+                            .unwrap_or(scene.sky),
+                    }
+                };
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+#[path = "raster_tests.rs"]
+mod tests;
