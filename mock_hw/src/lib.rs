@@ -5,6 +5,7 @@ pub mod error;
 pub mod fault;
 pub mod render;
 pub mod sim_arm;
+pub mod study;
 
 pub use clock::SimClock;
 pub use error::MockError;

@@ -1,0 +1,40 @@
+//! The paper's 60 nominal target locations (`paper-study.md`, "Targets").
+
+use nalgebra::Vector3;
+
+/// Grid x values (m, forward).
+pub const GRID_X_M: [f64; 6] = [0.40, 0.46, 0.52, 0.58, 0.64, 0.70];
+/// Grid y values (m, right).
+pub const GRID_Y_M: [f64; 5] = [-0.20, -0.10, 0.0, 0.10, 0.20];
+/// Grid z values (m, down).
+pub const GRID_Z_M: [f64; 2] = [0.15, 0.30];
+
+/// The 60 grid points in the base frame (m), indexed z first (fastest), then y, then x: index
+/// `10·ix + 2·iy + iz`, so the first ten are the closest range, as in the paper's Fig. 5.
+pub fn paper_target_grid() -> Vec<Vector3<f64>> {
+    let mut out = Vec::with_capacity(60);
+    for x in GRID_X_M {
+        for y in GRID_Y_M {
+            for z in GRID_Z_M {
+                out.push(Vector3::new(x, y, z));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_order() {
+        let g = paper_target_grid();
+        assert_eq!(g.len(), 60);
+        assert_eq!(g[0], Vector3::new(0.40, -0.20, 0.15));
+        assert_eq!(g[1], Vector3::new(0.40, -0.20, 0.30));
+        assert_eq!(g[2], Vector3::new(0.40, -0.10, 0.15));
+        assert_eq!(g[10], Vector3::new(0.46, -0.20, 0.15));
+        assert_eq!(g[59], Vector3::new(0.70, 0.20, 0.30));
+    }
+}
