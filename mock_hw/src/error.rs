@@ -59,6 +59,14 @@ pub enum MockError {
         /// Why.
         reason: String,
     },
+    /// A simulated camera that stalled (injected) and gave no frame within its timeout.
+    #[error("simulated camera stalled on capture {capture} (no frame within {timeout_s} s)")]
+    CameraStall {
+        /// 0-based capture index.
+        capture: usize,
+        /// Timeout waited (s).
+        timeout_s: f64,
+    },
     /// A simulator configuration that cannot be used.
     #[error("invalid simulator configuration: {0}")]
     Config(String),

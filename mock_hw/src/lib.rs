@@ -3,11 +3,17 @@
 pub mod clock;
 pub mod error;
 pub mod fault;
+pub mod oracle;
 pub mod render;
 pub mod sim_arm;
+pub mod sim_camera;
 pub mod study;
+#[cfg(test)]
+mod testutil;
 
 pub use clock::SimClock;
 pub use error::MockError;
 pub use fault::{Fault, FaultPlan};
-pub use sim_arm::{GravitySag, SimArm, SimArmConfig, TruthKinematics};
+pub use oracle::OracleStereo;
+pub use sim_arm::{GravitySag, SimArm, SimArmConfig, TruthHandle, TruthKinematics};
+pub use sim_camera::{SceneFn, SimStereo};

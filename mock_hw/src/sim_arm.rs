@@ -18,6 +18,7 @@
 //!
 //! Angles in radians, positions in the truth chain's base frame (metres).
 
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use hips::hardware::Arm;
@@ -98,6 +99,30 @@ impl SimArmConfig {
     }
 }
 
+/// A shared, read-only view of the simulated arm's true link angles (rad), for simulated cameras
+/// that must draw the fiducial where the arm really is.
+#[derive(Debug, Clone, Default)]
+pub struct TruthHandle {
+    link_angles: Arc<Mutex<Vec<f64>>>,
+}
+
+impl TruthHandle {
+    /// The true link angles after the last motion (rad).
+    pub fn link_angles(&self) -> Vec<f64> {
+        match self.link_angles.lock() {
+            Ok(g) => g.clone(),
+            Err(poisoned) => poisoned.into_inner().clone(),
+        }
+    }
+
+    fn publish(&self, q: Vec<f64>) {
+        match self.link_angles.lock() {
+            Ok(mut g) => *g = q,
+            Err(poisoned) => *poisoned.into_inner() = q,
+        }
+    }
+}
+
 /// The simulated arm. See the module documentation for what it models.
 pub struct SimArm<K: TruthKinematics> {
     truth: K,
@@ -110,6 +135,7 @@ pub struct SimArm<K: TruthKinematics> {
     output_rad: Vec<f64>,
     moves: usize,
     fail_next_read: bool,
+    handle: TruthHandle,
 }
 
 fn check_len(what: &str, expected: usize, got: usize) -> Result<(), MockError> {
@@ -177,7 +203,7 @@ impl<K: TruthKinematics> SimArm<K> {
         let rng = ChaCha8Rng::seed_from_u64(config.seed);
         let motor_rad = config.start_rad.clone();
         let output_rad = config.start_rad.clone();
-        Ok(Self {
+        let arm = Self {
             truth,
             config,
             clock,
@@ -186,7 +212,15 @@ impl<K: TruthKinematics> SimArm<K> {
             output_rad,
             moves: 0,
             fail_next_read: false,
-        })
+            handle: TruthHandle::default(),
+        };
+        arm.handle.publish(arm.truth_link_angles());
+        Ok(arm)
+    }
+
+    /// A handle through which simulated cameras see the true link angles.
+    pub fn truth_handle(&self) -> TruthHandle {
+        self.handle.clone()
     }
 
     /// The simulation clock.
@@ -262,6 +296,7 @@ impl<K: TruthKinematics> SimArm<K> {
             self.output_rad[j] = self.output_rad[j].clamp(goal - half, goal + half);
             self.motor_rad[j] = *goal;
         }
+        self.handle.publish(self.truth_link_angles());
     }
 
     fn check_goal(&self, goal_rad: &[f64]) -> Result<(), MockError> {

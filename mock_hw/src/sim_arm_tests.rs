@@ -171,3 +171,14 @@ fn rest_noise_is_seeded() {
     assert_eq!(ra, rb);
     assert_ne!(ra, rd);
 }
+
+#[test]
+fn truth_handle_follows_the_link() {
+    let mut c = SimArmConfig::ideal(2);
+    c.backlash_rad = vec![0.01, 0.0];
+    let mut a = arm(c);
+    let h = a.truth_handle();
+    a.move_to(&[0.5, -0.25], LONG).unwrap();
+    assert_eq!(h.link_angles(), a.truth_link_angles());
+    assert!((h.link_angles()[0] - 0.495).abs() < 1e-12);
+}

@@ -1,25 +1,7 @@
 use super::*;
 use crate::render::scene::{Fiducial, FiducialPattern, INK_REFLECTANCE, PLATE_REFLECTANCE};
 
-/// A pinhole looking along +z from the origin (test double).
-struct Pinhole {
-    f: f64,
-    c: Vector2<f64>,
-    size: (u32, u32),
-}
-
-impl RayModel for Pinhole {
-    fn image_size(&self) -> (u32, u32) {
-        self.size
-    }
-    fn ray(&self, q: &Vector2<f64>) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        let d = Vector3::new((q.x - self.c.x) / self.f, (q.y - self.c.y) / self.f, 1.0);
-        Some((Vector3::zeros(), d.normalize()))
-    }
-    fn pixel(&self, p: &Vector3<f64>) -> Option<Vector2<f64>> {
-        (p.z > 0.0).then(|| Vector2::new(self.f * p.x / p.z, self.f * p.y / p.z) + self.c)
-    }
-}
+use crate::testutil::Pinhole;
 
 fn disc_scene(center: Vector3<f64>) -> Scene {
     Scene {
@@ -38,11 +20,7 @@ fn disc_scene(center: Vector3<f64>) -> Scene {
 
 #[test]
 fn disc_centroid_matches_projection() {
-    let model = Pinhole {
-        f: 400.0,
-        c: Vector2::new(39.5, 29.5),
-        size: (80, 60),
-    };
+    let model = Pinhole::new(400.0, (80, 60));
     let settings = RenderSettings {
         supersample: 4,
         roi_margin_px: 2.0,
@@ -79,11 +57,7 @@ fn disc_centroid_matches_projection() {
 
 #[test]
 fn roi_covers_the_plate_and_flat_elsewhere() {
-    let model = Pinhole {
-        f: 400.0,
-        c: Vector2::new(39.5, 29.5),
-        size: (80, 60),
-    };
+    let model = Pinhole::new(400.0, (80, 60));
     let settings = RenderSettings {
         supersample: 2,
         roi_margin_px: 1.0,
@@ -103,11 +77,7 @@ fn roi_covers_the_plate_and_flat_elsewhere() {
 
 #[test]
 fn single_sample_outside_traces_the_background() {
-    let model = Pinhole {
-        f: 100.0,
-        c: Vector2::new(9.5, 9.5),
-        size: (20, 20),
-    };
+    let model = Pinhole::new(100.0, (20, 20));
     let mut r = Renderer::new(model, RenderSettings::default());
     let scene = Scene {
         fiducial: None,
