@@ -1,6 +1,7 @@
 //! The paper's simulation study (`paper-study.md`): targets, preplan generator, the three
 //! methods and their statistics, on simulated hardware.
 
+pub mod cameras;
 pub mod preplan;
 pub mod stats;
 pub mod targets;
