@@ -67,6 +67,9 @@ pub enum MockError {
         /// Timeout waited (s).
         timeout_s: f64,
     },
+    /// A measurement device (e.g. the fiducial detector behind a simulated sensor) failed.
+    #[error("sensor failed: {0}")]
+    Sensor(String),
     /// A simulator configuration that cannot be used.
     #[error("invalid simulator configuration: {0}")]
     Config(String),
