@@ -1,5 +1,6 @@
 //! Rendering of the simulated scene by ray casting through a camera model.
 
+pub mod camera_model;
 pub mod post;
 pub mod raster;
 pub mod scene;
