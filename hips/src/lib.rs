@@ -10,6 +10,17 @@
 
 pub mod camera;
 pub mod error;
+pub mod estimate;
 pub mod hardware;
+pub mod hips_loop;
+pub mod planner;
+pub mod target;
+pub mod target_frame;
+pub mod uncertainty;
+
+#[cfg(test)]
+mod hips_loop_tests;
+#[cfg(test)]
+mod testutil;
 
 pub use error::{HipsError, Result};

@@ -1,0 +1,171 @@
+//! Predicted uncertainty of a triangulated 3-D target (`camera-models.md` §9, last bullet):
+//! the cameras' parameter covariance and the pixel noise propagated to a 3×3 covariance,
+//!
+//! Σ_P = G Σc Gᵀ + (Jᵀ W J)⁻¹,  W = I/σ_q²,  G = −(JᵀWJ)⁻¹ JᵀW ∂π/∂θc,
+//!
+//! with J = [∂π₀/∂P; ∂π₁/∂P] (4×3) and ∂π/∂θc block-diagonal over the two cameras' fitted
+//! parameters (their fits are independent, so Σc is block-diagonal too).
+
+use nalgebra::{DMatrix, Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{HipsError, Result};
+use crate::estimate::problem::ParamModel;
+use crate::estimate::FitResult;
+
+/// A 3-D target's predicted covariance and the positioning precision it implies.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TargetUncertainty {
+    /// Total covariance of the target (world frame, m²).
+    pub covariance_m2: Matrix3<f64>,
+    /// The part from the camera models' parameter covariance, G Σc Gᵀ (m²).
+    pub model_covariance_m2: Matrix3<f64>,
+    /// The part from the target's pixel noise, σ_q²(JᵀJ)⁻¹ (m²).
+    pub pixel_covariance_m2: Matrix3<f64>,
+    /// √trace Σ_P: the RSS standard deviation of the target position (mm).
+    pub precision_rss_mm: f64,
+    /// 3σ along the most uncertain axis: 3·√λ_max(Σ_P) (mm).
+    pub largest_axis_3sigma_mm: f64,
+}
+
+impl TargetUncertainty {
+    /// From a covariance split into its model and pixel parts (m²).
+    pub fn from_parts(model_m2: Matrix3<f64>, pixel_m2: Matrix3<f64>) -> Self {
+        let cov = model_m2 + pixel_m2;
+        let sym = (cov + cov.transpose()) * 0.5;
+        let lmax = sym
+            .symmetric_eigen()
+            .eigenvalues
+            .iter()
+            .fold(0.0f64, |a, e| a.max(*e));
+        Self {
+            covariance_m2: sym,
+            model_covariance_m2: model_m2,
+            pixel_covariance_m2: pixel_m2,
+            precision_rss_mm: sym.trace().max(0.0).sqrt() * 1e3,
+            largest_axis_3sigma_mm: 3.0 * lmax.max(0.0).sqrt() * 1e3,
+        }
+    }
+}
+
+/// Predict the covariance of the target at `point` (world, m) triangulated from the two
+/// fitted models (`fits[0]` left, `fits[1]` right), whose image targets carry iid pixel noise
+/// `target_pixel_sigma_px` (0 for a noise-free target, e.g. averaged cues).
+pub fn predict_target_uncertainty(
+    point: &Vector3<f64>,
+    fits: [&FitResult; 2],
+    target_pixel_sigma_px: f64,
+) -> Result<TargetUncertainty> {
+    if !target_pixel_sigma_px.is_finite() || target_pixel_sigma_px < 0.0 {
+        return Err(HipsError::InvalidSetting {
+            what: "target pixel sigma (px)".into(),
+            reason: format!("{target_pixel_sigma_px} must be finite and ≥ 0"),
+        });
+    }
+    let mut j = DMatrix::<f64>::zeros(4, 3);
+    let counts: Vec<usize> = fits.iter().map(|f| f.covariance.nrows()).collect();
+    let nc = counts[0] + counts[1];
+    let mut dpi_dtheta = DMatrix::<f64>::zeros(4, nc);
+    let mut sigma_c = DMatrix::<f64>::zeros(nc, nc);
+    let mut off = 0;
+    for (k, fit) in fits.iter().enumerate() {
+        let (_, jp) = fit.model.project_with_jacobian(point)?;
+        let params = fit.params()?;
+        let (_, jt) = params.project_with_param_jacobian(point)?;
+        if jt.ncols() != counts[k] {
+            return Err(HipsError::InvalidModel {
+                reason: format!(
+                    "camera {k}: {} parameters but a {}×{} covariance",
+                    jt.ncols(),
+                    counts[k],
+                    counts[k]
+                ),
+            });
+        }
+        for r in 0..2 {
+            for c in 0..3 {
+                j[(2 * k + r, c)] = jp[(r, c)];
+            }
+            for c in 0..counts[k] {
+                dpi_dtheta[(2 * k + r, off + c)] = jt[(r, c)];
+            }
+        }
+        sigma_c
+            .view_mut((off, off), (counts[k], counts[k]))
+            .copy_from(&fit.covariance);
+        off += counts[k];
+    }
+    let jtj = j.transpose() * &j;
+    let jtj_inv = jtj.try_inverse().ok_or_else(|| HipsError::DegenerateData {
+        reason: format!(
+            "the two cameras' rays at ({:.4}, {:.4}, {:.4}) m are parallel: no triangulation",
+            point[0], point[1], point[2]
+        ),
+    })?;
+    // With W = I/σ² the weights cancel in G.
+    let g = -(&jtj_inv * j.transpose() * dpi_dtheta);
+    let model = &g * sigma_c * g.transpose();
+    let pixel = &jtj_inv * target_pixel_sigma_px.powi(2);
+    let m3 = Matrix3::from_fn(|r, c| model[(r, c)]);
+    let p3 = Matrix3::from_fn(|r, c| pixel[(r, c)]);
+    Ok(TargetUncertainty::from_parts(m3, p3))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn precision_numbers_from_a_diagonal_covariance() {
+        let c = Matrix3::from_diagonal(&Vector3::new(1e-6, 4e-6, 0.0));
+        let u = TargetUncertainty::from_parts(c, Matrix3::zeros());
+        assert!((u.precision_rss_mm - 5f64.sqrt()).abs() < 1e-9);
+        assert!((u.largest_axis_3sigma_mm - 6.0).abs() < 1e-9);
+    }
+}
+
+#[cfg(test)]
+mod monte_carlo {
+    use super::*;
+    use crate::estimate::{static_fit, FitOptions};
+    use crate::target::triangulate_pixel;
+    use crate::testutil::*;
+
+    #[test]
+    fn predicted_sigma_matches_the_observed_spread() {
+        let (l, r) = (left_truth(), right_truth());
+        let target = Vector3::new(0.56, 0.02, 0.2);
+        let px = [l.project(&target).unwrap(), r.project(&target).unwrap()];
+        let pts = workspace_points(40, 77);
+        let opts = FitOptions::default();
+        let mut estimates = Vec::new();
+        let mut predicted = Matrix3::zeros();
+        let runs = 60;
+        for seed in 0..runs {
+            let fl = static_fit(&samples(&l, &pts, 0.5, 10 * seed), Some(&l), &opts).unwrap();
+            let fr = static_fit(&samples(&r, &pts, 0.5, 10 * seed + 1), Some(&r), &opts).unwrap();
+            let p = triangulate_pixel([&fl.model, &fr.model], &px).unwrap();
+            let u = predict_target_uncertainty(&p, [&fl, &fr], 0.0).unwrap();
+            predicted += u.covariance_m2 / runs as f64;
+            estimates.push(p);
+        }
+        let mean = estimates.iter().fold(Vector3::zeros(), |a, p| a + p) / runs as f64;
+        let observed = estimates.iter().fold(Matrix3::zeros(), |a, p| {
+            a + (p - mean) * (p - mean).transpose()
+        }) / (runs - 1) as f64;
+        let ratio = (observed.trace() / predicted.trace()).sqrt();
+        assert!(
+            (0.7..1.4).contains(&ratio),
+            "observed/predicted σ = {ratio}"
+        );
+        // The estimates are unbiased to well within their spread.
+        assert!((mean - target).norm() < 0.5 * predicted.trace().sqrt());
+        // Pixel noise on the target adds to the model part.
+        let fl = static_fit(&samples(&l, &pts, 0.5, 5), Some(&l), &opts).unwrap();
+        let fr = static_fit(&samples(&r, &pts, 0.5, 6), Some(&r), &opts).unwrap();
+        let u0 = predict_target_uncertainty(&target, [&fl, &fr], 0.0).unwrap();
+        let u1 = predict_target_uncertainty(&target, [&fl, &fr], 0.5).unwrap();
+        assert!(u1.precision_rss_mm > u0.precision_rss_mm);
+        assert!(u0.pixel_covariance_m2.norm() == 0.0);
+    }
+}
