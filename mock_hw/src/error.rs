@@ -67,6 +67,14 @@ pub enum MockError {
         /// Timeout waited (s).
         timeout_s: f64,
     },
+    /// A target the arm cannot reach.
+    #[error("target ({:.4}, {:.4}, {:.4}) m is unreachable: {reason}", target_m[0], target_m[1], target_m[2])]
+    Unreachable {
+        /// The target (m, base frame).
+        target_m: [f64; 3],
+        /// Why.
+        reason: String,
+    },
     /// A measurement device (e.g. the fiducial detector behind a simulated sensor) failed.
     #[error("sensor failed: {0}")]
     Sensor(String),

@@ -182,3 +182,26 @@ fn truth_handle_follows_the_link() {
     assert_eq!(h.link_angles(), a.truth_link_angles());
     assert!((h.link_angles()[0] - 0.495).abs() < 1e-12);
 }
+
+proptest::proptest! {
+    /// Whatever the sequence of goals, the link stays within half the dead band of the motor,
+    /// and the reading is the motor angle to within half a count.
+    #[test]
+    fn link_stays_within_the_dead_band(goals in proptest::collection::vec(-1.0f64..1.0, 1..12)) {
+        let mut c = SimArmConfig::ideal(2);
+        let band = 0.9f64.to_radians();
+        c.backlash_rad = vec![band, band];
+        c.counts_per_turn = Some(4096);
+        let step = std::f64::consts::TAU / 4096.0;
+        let mut a = arm(c);
+        for g in goals {
+            let r = a.move_to(&[g, -g], LONG).unwrap();
+            let t = a.truth_link_angles();
+            for j in 0..2 {
+                let goal = if j == 0 { g } else { -g };
+                proptest::prop_assert!((r[j] - goal).abs() <= 0.5 * step + 1e-12);
+                proptest::prop_assert!((t[j] - r[j]).abs() <= 0.5 * band + 1e-12);
+            }
+        }
+    }
+}

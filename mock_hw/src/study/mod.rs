@@ -1,11 +1,22 @@
-//! The paper's simulation study (`paper-study.md`): targets, preplan generator, the three
-//! methods and their statistics, on simulated hardware.
+//! The paper's simulation study (`paper-study.md`): targets, preplan generator, the methods
+//! and their statistics, on simulated hardware.
 
 pub mod cameras;
+pub mod methods;
+pub mod paper_arm;
 pub mod preplan;
+pub mod run;
+pub mod setup;
 pub mod stats;
 pub mod targets;
 
+pub use methods::Method;
+pub use paper_arm::PaperArm;
 pub use preplan::{generate_preplan, PreplanOptions, PreplanPose};
+pub use run::{
+    run_study, FiducialSensor, MethodOutcome, ResidualTrace, RunOptions, StereoPx, StudyArm,
+    StudyReport,
+};
+pub use setup::{StudySetup, Variant};
 pub use stats::ErrorStats;
 pub use targets::paper_target_grid;

@@ -1,0 +1,468 @@
+//! Running the study: preplan, then for every target the methods, scored against the truth.
+//!
+//! The measurements come from a [`FiducialSensor`]: the oracle of the protocol (truth
+//! projection + Gaussian noise) or, in `bin`, rendered images and a real detector.
+
+use std::time::Duration;
+
+use hips::camera::CameraModel;
+use hips::estimate::{static_fit, FitOptions, OnlineEstimator, Sample, WeightPolicy};
+use hips::hardware::Arm;
+use hips::target::triangulate_pixel;
+use nalgebra::{Vector2, Vector3};
+use serde::Serialize;
+
+use super::methods::Method;
+use super::preplan::{generate_preplan, PreplanOptions};
+use super::paper_arm::PaperArm;
+use super::setup::StudySetup;
+use super::stats::ErrorStats;
+use super::targets::paper_target_grid;
+use crate::error::MockError;
+use crate::oracle::{inside_image, OracleStereo};
+use crate::render::RayModel;
+use crate::sim_arm::SimArm;
+
+/// Stereo pixels (left, right) of one point.
+pub type StereoPx = [Vector2<f64>; 2];
+
+/// The study's arm.
+pub type StudyArm = SimArm<PaperArm>;
+
+/// Time allowed for one arm move (simulated).
+const MOVE_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// Where the fiducial is seen now.
+pub trait FiducialSensor {
+    /// Observe the fiducial in both images. `truth_fiducial_m` is where it really is (the
+    /// oracle uses it; a rendering sensor follows the arm itself), `predicted_px` where the
+    /// current models expect it. `Ok(None)`: not seen in both images.
+    fn observe(
+        &mut self,
+        truth_fiducial_m: &Vector3<f64>,
+        predicted_px: Option<StereoPx>,
+    ) -> Result<Option<StereoPx>, MockError>;
+}
+
+impl<M: RayModel> FiducialSensor for OracleStereo<M> {
+    fn observe(
+        &mut self,
+        truth_fiducial_m: &Vector3<f64>,
+        _predicted_px: Option<StereoPx>,
+    ) -> Result<Option<StereoPx>, MockError> {
+        Ok(OracleStereo::observe(self, truth_fiducial_m))
+    }
+}
+
+/// One target of the grid that was kept.
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyTarget {
+    /// Index in the 60-point grid.
+    pub grid_index: usize,
+    /// Position (m, world).
+    pub position_m: [f64; 3],
+}
+
+/// One method's outcome over the kept targets.
+#[derive(Debug, Clone, Serialize)]
+pub struct MethodOutcome {
+    /// Method name (`standard`, `static`, `online`, or an added method's name).
+    pub name: String,
+    /// Terminal error per kept target (mm), target order.
+    pub errors_mm: Vec<f64>,
+    /// Count, mean, 3σ, max (mm).
+    pub stats: ErrorStats,
+    /// Targets (grid index) where the method failed to finish, and why; their error is where
+    /// the tool ended up.
+    pub failures: Vec<(usize, String)>,
+    /// Transition samples not seen by the sensor.
+    pub missed_samples: usize,
+}
+
+/// The newest-sample residual trace of one target (the paper's Fig. 9).
+#[derive(Debug, Clone, Serialize)]
+pub struct ResidualTrace {
+    /// Method traced.
+    pub method: String,
+    /// Grid index of the traced target.
+    pub grid_index: usize,
+    /// Per transition sample j = 1…m, the newest sample's residual |observed − predicted by the
+    /// models before refitting| (px), left camera.
+    pub left_px: Vec<f64>,
+    /// The same for the right camera.
+    pub right_px: Vec<f64>,
+}
+
+/// How the preplan came out.
+#[derive(Debug, Clone, Serialize)]
+pub struct PreplanSummary {
+    /// Poses commanded.
+    pub poses: usize,
+    /// Poses observed in both images (samples per camera).
+    pub observed: usize,
+    /// Static fit RMS residual (px), left and right.
+    pub static_rms_px: [f64; 2],
+}
+
+/// Everything one seed of the study produced.
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyReport {
+    /// Variant name.
+    pub variant: String,
+    /// Seed.
+    pub seed: u64,
+    /// Kept targets.
+    pub targets: Vec<StudyTarget>,
+    /// Grid indices dropped as unreachable (nominal or truth IK, joint limits).
+    pub unreachable: Vec<usize>,
+    /// Grid indices dropped because the target is not in both truth images.
+    pub not_visible: Vec<usize>,
+    /// The preplan.
+    pub preplan: PreplanSummary,
+    /// Per method, in the order run.
+    pub methods: Vec<MethodOutcome>,
+    /// Residual trace of one target.
+    pub trace: Option<ResidualTrace>,
+}
+
+/// Options of a run beyond the fixed set-up.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Methods to run, in order.
+    pub methods: Vec<Method>,
+    /// Only these grid indices (None: all 60).
+    pub grid_subset: Option<Vec<usize>>,
+    /// Grid index whose residuals are traced (None: the first kept target of the middle range).
+    pub trace_grid_index: Option<usize>,
+    /// Preplan candidates drawn from the Halton sequence.
+    pub preplan_candidates: usize,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            methods: Method::paper_methods(),
+            grid_subset: None,
+            trace_grid_index: None,
+            preplan_candidates: 20_000,
+        }
+    }
+}
+
+/// IK of `arm` (nominal or truth) at the study's tool pitch, elbow up, inside the limits.
+pub fn study_ik(
+    setup: &StudySetup,
+    arm: &PaperArm,
+    goal_m: &Vector3<f64>,
+) -> Result<Vec<f64>, MockError> {
+    let q = arm.ik(goal_m, setup.tool_pitch_rad, true)?.to_vec();
+    for (j, (v, (lo, hi))) in q.iter().zip(arm.limits_rad()).enumerate() {
+        if *v < lo || *v > hi {
+            return Err(MockError::JointLimit {
+                joint: j,
+                goal_rad: *v,
+                min_rad: lo,
+                max_rad: hi,
+            });
+        }
+    }
+    Ok(q)
+}
+
+fn project_pair(models: &[CameraModel; 2], p: &Vector3<f64>, margin_px: f64) -> Option<StereoPx> {
+    let l = models[0].pixel(p)?;
+    let r = models[1].pixel(p)?;
+    (inside_image(&l, models[0].image_size(), margin_px)
+        && inside_image(&r, models[1].image_size(), margin_px))
+    .then_some([l, r])
+}
+
+/// Whether the plate's printed face (−x of the flange of the nominal chain at `q`) is within
+/// `max_angle_rad` of the direction to both nominal cameras.
+fn plate_faces_cameras(setup: &StudySetup, q: &[f64], max_angle_rad: f64) -> bool {
+    let (Ok(rot), Ok(p)) = (
+        setup.nominal_arm.flange_rotation(q),
+        setup.nominal_arm.fk(q),
+    ) else {
+        return false;
+    };
+    let face = -(rot * Vector3::x());
+    setup
+        .nominal_cameras
+        .iter()
+        .all(|c| face.dot(&(c.c - p).normalize()) >= max_angle_rad.cos())
+}
+
+/// The study's preplan: 40 poses from the generator, visibility judged with the nominal
+/// chain and cameras, 20 px inside the image border (and, for a flat fiducial, facing both
+/// cameras within `max_view_angle_rad`).
+pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f64>>, MockError> {
+    let limits = setup.arm.limits_rad.clone();
+    let options = PreplanOptions {
+        poses: setup.preplan_poses,
+        candidates,
+        limits_rad: limits,
+        limit_margin_rad: 0.0,
+        joint_weight: 0.5,
+    };
+    let size = setup.nominal_cameras[0].image_size();
+    let poses = generate_preplan(&options, size, |q| {
+        if let Some(max) = setup.max_view_angle_rad {
+            if !plate_faces_cameras(setup, q, max) {
+                return None;
+            }
+        }
+        let p = setup.nominal_arm.fk(q).ok()?;
+        project_pair(&setup.nominal_cameras, &p, 20.0)
+    })?;
+    Ok(poses.into_iter().map(|p| p.q_rad).collect())
+}
+
+/// One observation: move, read the joints, observe.
+fn sample_at<S: FiducialSensor>(
+    setup: &StudySetup,
+    arm: &mut StudyArm,
+    sensor: &mut S,
+    models: &[CameraModel; 2],
+    q_goal: &[f64],
+) -> Result<(Vector3<f64>, Option<StereoPx>), MockError> {
+    let reading = arm.move_to(q_goal, MOVE_TIMEOUT)?;
+    let nominal_p = setup.nominal_arm.fk(&reading)?;
+    let truth_p = arm.truth_fiducial_position()?;
+    let predicted = project_pair(models, &nominal_p, -1e9);
+    Ok((nominal_p, sensor.observe(&truth_p, predicted)?))
+}
+
+/// Run the study for one seed: `arm` and `sensor` are the simulated hardware built from
+/// `setup`.
+pub fn run_study<S: FiducialSensor>(
+    setup: &StudySetup,
+    seed: u64,
+    arm: &mut StudyArm,
+    sensor: &mut S,
+    options: &RunOptions,
+) -> Result<StudyReport, MockError> {
+    // Targets.
+    let grid = paper_target_grid();
+    let indices: Vec<usize> = options
+        .grid_subset
+        .clone()
+        .unwrap_or_else(|| (0..grid.len()).collect());
+    let mut targets = Vec::new();
+    let mut unreachable = Vec::new();
+    let mut not_visible = Vec::new();
+    for i in indices {
+        let Some(t) = grid.get(i) else {
+            return Err(MockError::Config(format!("grid index {i} is not in 0..60")));
+        };
+        let nominal = study_ik(setup, &setup.nominal_arm, t);
+        let truth = study_ik(setup, &setup.truth_arm, t);
+        if nominal.is_err() || truth.is_err() {
+            unreachable.push(i);
+        } else if project_pair(&setup.truth_cameras, t, 0.0).is_none() {
+            not_visible.push(i);
+        } else {
+            targets.push((i, *t));
+        }
+    }
+
+    // Preplan and static fits.
+    let preplan = study_preplan(setup, options.preplan_candidates)?;
+    let mut samples: [Vec<Sample>; 2] = [Vec::new(), Vec::new()];
+    for q in &preplan {
+        let (p, seen) = sample_at(setup, arm, sensor, &setup.nominal_cameras, q)?;
+        if let Some(px) = seen {
+            for k in 0..2 {
+                samples[k].push(Sample::new(p, px[k]));
+            }
+        }
+    }
+    let fit_options = FitOptions::default();
+    let fits = [
+        static_fit(&samples[0], Some(&setup.nominal_cameras[0]), &fit_options)?,
+        static_fit(&samples[1], Some(&setup.nominal_cameras[1]), &fit_options)?,
+    ];
+    let static_models = [fits[0].model.clone(), fits[1].model.clone()];
+    let preplan_summary = PreplanSummary {
+        poses: preplan.len(),
+        observed: samples[0].len(),
+        static_rms_px: [fits[0].rms_px, fits[1].rms_px],
+    };
+
+    let trace_index = options
+        .trace_grid_index
+        .or_else(|| targets.get(targets.len() / 2).map(|t| t.0));
+    let mut methods: Vec<MethodOutcome> = options
+        .methods
+        .iter()
+        .map(|m| MethodOutcome {
+            name: m.name(),
+            errors_mm: Vec::new(),
+            stats: ErrorStats::of(&[]),
+            failures: Vec::new(),
+            missed_samples: 0,
+        })
+        .collect();
+    let mut trace = None;
+    for (grid_index, target) in &targets {
+        let cue_px = project_pair(&setup.truth_cameras, target, -1e9).ok_or_else(|| {
+            MockError::Config(format!("target {grid_index} does not project"))
+        })?;
+        for (method, outcome) in options.methods.iter().zip(methods.iter_mut()) {
+            let ctx = MethodContext {
+                setup,
+                static_models: &static_models,
+                preplan_samples: &samples,
+                cue_px: &cue_px,
+            };
+            let run = method.run(&ctx, arm, sensor);
+            let (failure, missed, residuals) = match run {
+                Ok(r) => (None, r.missed, r.residuals),
+                Err(e) => (Some(e.to_string()), 0, None),
+            };
+            let tool = arm.truth_tool_position()?;
+            outcome.errors_mm.push((tool - target).norm() * 1000.0);
+            outcome.missed_samples += missed;
+            if let Some(f) = failure {
+                outcome.failures.push((*grid_index, f));
+            }
+            if Some(*grid_index) == trace_index && trace.is_none() {
+                if let Some([l, r]) = residuals {
+                    trace = Some(ResidualTrace {
+                        method: outcome.name.clone(),
+                        grid_index: *grid_index,
+                        left_px: l,
+                        right_px: r,
+                    });
+                }
+            }
+        }
+    }
+    for m in methods.iter_mut() {
+        m.stats = ErrorStats::of(&m.errors_mm);
+    }
+    Ok(StudyReport {
+        variant: setup.variant.name().into(),
+        seed,
+        targets: targets
+            .iter()
+            .map(|(i, t)| StudyTarget {
+                grid_index: *i,
+                position_m: [t.x, t.y, t.z],
+            })
+            .collect(),
+        unreachable,
+        not_visible,
+        preplan: preplan_summary,
+        methods,
+        trace,
+    })
+}
+
+/// What a method needs besides the hardware.
+pub struct MethodContext<'a> {
+    /// The set-up.
+    pub setup: &'a StudySetup,
+    /// Static HIPS models (left, right).
+    pub static_models: &'a [CameraModel; 2],
+    /// Preplan samples per camera (nominal FK point, observed pixel), unit weights.
+    pub preplan_samples: &'a [Vec<Sample>; 2],
+    /// The target's cue pixels (noise-free truth projection).
+    pub cue_px: &'a StereoPx,
+}
+
+/// What a method run returns besides the final arm position.
+pub struct MethodRun {
+    /// Transition samples the sensor missed.
+    pub missed: usize,
+    /// Newest-sample residuals per camera (px), for methods with a transition.
+    pub residuals: Option<[Vec<f64>; 2]>,
+}
+
+impl MethodContext<'_> {
+    /// Triangulate the target with `models`, solve the nominal IK, command it.
+    pub fn place(
+        &self,
+        models: &[CameraModel; 2],
+        arm: &mut StudyArm,
+    ) -> Result<Vector3<f64>, MockError> {
+        let t = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
+        let q = study_ik(self.setup, &self.setup.nominal_arm, &t)?;
+        arm.move_to(&q, MOVE_TIMEOUT)?;
+        Ok(t)
+    }
+
+    /// The On-Line HIPS approach with `policy` weights and refits by `fit_options`, from the
+    /// static models; ends by placing the tool.
+    pub fn online(
+        &self,
+        arm: &mut StudyArm,
+        sensor: &mut dyn FiducialSensor,
+        policy: WeightPolicy,
+        fit_options: &FitOptions,
+    ) -> Result<MethodRun, MockError> {
+        let setup = self.setup;
+        let mut est = [
+            OnlineEstimator::new(
+                self.preplan_samples[0].clone(),
+                self.static_models[0].clone(),
+                policy,
+                fit_options.clone(),
+            )?,
+            OnlineEstimator::new(
+                self.preplan_samples[1].clone(),
+                self.static_models[1].clone(),
+                policy,
+                fit_options.clone(),
+            )?,
+        ];
+        let models = |e: &[OnlineEstimator; 2]| [e[0].model().clone(), e[1].model().clone()];
+        let offset = setup.approach_offset();
+        let t0 = triangulate_pixel([&self.static_models[0], &self.static_models[1]], self.cue_px)?;
+        let q0 = study_ik(setup, &setup.nominal_arm, &(t0 + offset))?;
+        arm.move_to(&q0, MOVE_TIMEOUT)?;
+        let m = setup.transition_steps;
+        let mut residuals = [Vec::with_capacity(m), Vec::with_capacity(m)];
+        let mut missed = 0;
+        for j in 1..=m {
+            let current = models(&est);
+            let t = triangulate_pixel([&current[0], &current[1]], self.cue_px)?;
+            let goal = t + offset * (1.0 - j as f64 / m as f64);
+            let q = study_ik(setup, &setup.nominal_arm, &goal)?;
+            let (p, seen) = sample_at(setup, arm, &mut SensorRef(sensor), &current, &q)?;
+            let Some(px) = seen else {
+                missed += 1;
+                continue;
+            };
+            for k in 0..2 {
+                if let Some(pred) = current[k].pixel(&p) {
+                    residuals[k].push((px[k] - pred).norm());
+                }
+                est[k].add(Sample::new(p, px[k]).with_weight(1.0))?;
+                est[k].refit()?;
+            }
+        }
+        self.place(&models(&est), arm)?;
+        Ok(MethodRun {
+            missed,
+            residuals: Some(residuals),
+        })
+    }
+}
+
+/// Lets a `&mut dyn FiducialSensor` be passed where a generic sensor is expected.
+struct SensorRef<'a>(&'a mut dyn FiducialSensor);
+
+impl FiducialSensor for SensorRef<'_> {
+    fn observe(
+        &mut self,
+        truth_fiducial_m: &Vector3<f64>,
+        predicted_px: Option<StereoPx>,
+    ) -> Result<Option<StereoPx>, MockError> {
+        self.0.observe(truth_fiducial_m, predicted_px)
+    }
+}
+
+#[cfg(test)]
+#[path = "run_tests.rs"]
+mod tests;

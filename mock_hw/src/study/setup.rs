@@ -1,0 +1,118 @@
+//! The study's fixed set-up (`paper-study.md`): arms, cameras, noise, approach, per variant.
+
+use hips::camera::CameraModel;
+use nalgebra::Vector3;
+
+use super::cameras::{drifted, paper_camera_pair};
+use super::paper_arm::{PaperArm, NOMINAL_LENGTHS_M, TRUTH_LENGTHS_M};
+use crate::error::MockError;
+use crate::sim_arm::SimArmConfig;
+
+/// Which version of the study is run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variant {
+    /// The paper's: exact cameras, link-length errors only, projected points + 0.5 px noise.
+    Paper,
+    /// As `Paper`, but the truth cameras are the nominal ones rotated 1° about their own V′ and
+    /// moved 5 mm along their own H′.
+    Drift,
+    /// Drift, plus 0.25° backlash per joint, 4096-count encoders, rendered images and a real
+    /// fiducial detector (the detector is supplied by the caller).
+    Realistic,
+}
+
+impl Variant {
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Paper => "paper",
+            Variant::Drift => "drift",
+            Variant::Realistic => "realistic",
+        }
+    }
+}
+
+/// Camera drift of the `drift` and `realistic` variants: rotation about V′ (rad).
+pub const DRIFT_ANGLE_RAD: f64 = std::f64::consts::PI / 180.0;
+/// Camera drift: shift along H′ (m).
+pub const DRIFT_SHIFT_M: f64 = 0.005;
+/// Backlash of the realistic variant (full dead band per joint, rad).
+pub const REALISTIC_BACKLASH_RAD: f64 = 0.25 * std::f64::consts::PI / 180.0;
+/// Encoder resolution of the realistic variant (counts per turn).
+pub const REALISTIC_COUNTS_PER_TURN: u32 = 4096;
+
+/// Everything fixed about one study run.
+#[derive(Debug, Clone)]
+pub struct StudySetup {
+    /// The variant.
+    pub variant: Variant,
+    /// The nominal arm (link lengths 0.35, 0.30, 0.10 m), what every method uses.
+    pub nominal_arm: PaperArm,
+    /// The truth arm (+10, +6, +5 mm), only the simulator knows it.
+    pub truth_arm: PaperArm,
+    /// Nominal camera models (left, right): the flight standard's, and the fits' start.
+    pub nominal_cameras: [CameraModel; 2],
+    /// Truth camera models (left, right).
+    pub truth_cameras: [CameraModel; 2],
+    /// The simulated arm's configuration (backlash, encoders, …).
+    pub arm: SimArmConfig,
+    /// Fiducial detection noise σ (px) of the oracle.
+    pub sigma_px: f64,
+    /// Preplan poses (the protocol: 40).
+    pub preplan_poses: usize,
+    /// Transition samples (the protocol: 20).
+    pub transition_steps: usize,
+    /// Start of the approach above the estimate (m, along −z).
+    pub approach_height_m: f64,
+    /// Tool pitch of every IK solution (rad below horizontal).
+    pub tool_pitch_rad: f64,
+    /// For a flat fiducial (realistic variant): the largest angle between the plate's printed
+    /// face normal (−x of the flange) and the direction to each camera that the preplan accepts
+    /// (rad); `None` for a point fiducial.
+    pub max_view_angle_rad: Option<f64>,
+}
+
+impl StudySetup {
+    /// The protocol's set-up for `variant`, noise and arm seeded by `seed`.
+    pub fn new(variant: Variant, seed: u64) -> Result<Self, MockError> {
+        let nominal_arm = PaperArm::new(NOMINAL_LENGTHS_M)?;
+        let truth_arm = PaperArm::new(TRUTH_LENGTHS_M)?;
+        let nominal_cameras = paper_camera_pair()?;
+        let truth_cameras = match variant {
+            Variant::Paper => nominal_cameras.clone(),
+            Variant::Drift | Variant::Realistic => [
+                drifted(&nominal_cameras[0], DRIFT_ANGLE_RAD, DRIFT_SHIFT_M),
+                drifted(&nominal_cameras[1], DRIFT_ANGLE_RAD, DRIFT_SHIFT_M),
+            ],
+        };
+        let n = 4;
+        let mut arm = SimArmConfig::ideal(n);
+        arm.limits_rad = nominal_arm.limits_rad();
+        arm.seed = seed ^ 0x5eed_a77;
+        // Start folded up, in front of the cameras.
+        arm.start_rad = vec![0.0, -0.3, 1.2, 0.3];
+        if variant == Variant::Realistic {
+            arm.backlash_rad = vec![REALISTIC_BACKLASH_RAD; n];
+            arm.counts_per_turn = Some(REALISTIC_COUNTS_PER_TURN);
+        }
+        Ok(Self {
+            variant,
+            nominal_arm,
+            truth_arm,
+            nominal_cameras,
+            truth_cameras,
+            arm,
+            sigma_px: 0.5,
+            preplan_poses: 40,
+            transition_steps: 20,
+            approach_height_m: 0.10,
+            tool_pitch_rad: std::f64::consts::FRAC_PI_4,
+            max_view_angle_rad: (variant == Variant::Realistic).then_some(55f64.to_radians()),
+        })
+    }
+
+    /// The approach offset at the start (m, world): `(0, 0, −height)`.
+    pub fn approach_offset(&self) -> Vector3<f64> {
+        Vector3::new(0.0, 0.0, -self.approach_height_m)
+    }
+}
