@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 
 mod cmd;
+mod study;
 
 /// HIPS: place a lab arm's tool to a millimetre with two USB cameras.
 #[derive(Debug, Parser)]
@@ -18,6 +19,8 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     // Each command lives in its own file under `cmd/`; add one variant per command here.
+    /// Run the paper's simulation study on simulated hardware (Table 2, Figs. 5 and 9).
+    SimStudy(cmd::sim_study::Args),
 }
 
 fn init_logging(verbose: u8) {
@@ -38,7 +41,9 @@ fn init_logging(verbose: u8) {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     init_logging(cli.verbose);
-    let result: anyhow::Result<()> = match cli.command {};
+    let result: anyhow::Result<()> = match cli.command {
+        Command::SimStudy(args) => cmd::sim_study::run(args),
+    };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

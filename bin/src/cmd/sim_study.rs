@@ -1,0 +1,144 @@
+//! `hips sim-study`: the paper's simulation study (`paper-study.md`) on simulated hardware —
+//! flight standard, Static HIPS and On-Line HIPS (plus improvements) over the 60-target grid.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Args as ClapArgs, ValueEnum};
+use mock_hw::study::{run_study, Method, RunOptions, StudyArm, StudyReport, StudySetup, Variant};
+use mock_hw::{OracleStereo, SimArm, SimClock};
+
+use crate::study::{plot, realistic, report};
+
+/// Which version of the study to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum VariantArg {
+    /// The paper's: exact cameras, link-length errors, projected points + 0.5 px noise.
+    Paper,
+    /// Cameras drifted 1° about their vertical axis and 5 mm sideways; nominal models kept.
+    Drift,
+    /// Drift + 0.25° backlash + 4096-count encoders + rendered images + the AprilTag tracker.
+    Realistic,
+}
+
+impl From<VariantArg> for Variant {
+    fn from(v: VariantArg) -> Self {
+        match v {
+            VariantArg::Paper => Variant::Paper,
+            VariantArg::Drift => Variant::Drift,
+            VariantArg::Realistic => Variant::Realistic,
+        }
+    }
+}
+
+/// Run the paper's simulation study and print a table like its Table 2.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// First seed (noise draws, arm noise).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Number of seeds: seed, seed+1, … (the table per seed, then the mean over seeds).
+    #[arg(long, default_value_t = 1)]
+    pub seeds: u64,
+    /// Study variant.
+    #[arg(long, value_enum, default_value_t = VariantArg::Paper)]
+    pub variant: VariantArg,
+    /// Write the results as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write PNG plots (error per target, Fig. 5; newest-sample residual, Fig. 9) here.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Only the paper's three methods (no improvements).
+    #[arg(long)]
+    pub paper_only: bool,
+    /// Only these grid indices (0–59, comma separated), e.g. for a quick look.
+    #[arg(long, value_delimiter = ',')]
+    pub targets: Option<Vec<usize>>,
+}
+
+fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
+    let variant: Variant = args.variant.into();
+    let setup = StudySetup::new(variant, seed).context("building the study set-up")?;
+    let options = RunOptions {
+        methods: if args.paper_only {
+            Method::paper_methods()
+        } else {
+            Method::all_methods()
+        },
+        grid_subset: args.targets.clone(),
+        ..RunOptions::default()
+    };
+    let report = match variant {
+        Variant::Paper | Variant::Drift => {
+            let mut arm: StudyArm = SimArm::new(
+                setup.truth_arm.clone(),
+                setup.arm.clone(),
+                SimClock::new(),
+            )?;
+            let mut oracle = OracleStereo::new(setup.truth_cameras.clone(), setup.sigma_px, seed)?;
+            run_study(&setup, seed, &mut arm, &mut oracle, &options)?
+        }
+        Variant::Realistic => {
+            let (mut arm, mut sensor) = realistic::realistic_rig(&setup, seed)?;
+            let r = run_study(&setup, seed, &mut arm, &mut sensor, &options)?;
+            eprintln!(
+                "realistic: {} stereo captures, tag missed in {}",
+                sensor.captures, sensor.misses
+            );
+            r
+        }
+    };
+    Ok(report)
+}
+
+/// Run the command.
+pub fn run(args: Args) -> Result<()> {
+    let mut reports = Vec::new();
+    for k in 0..args.seeds.max(1) {
+        let seed = args.seed + k;
+        let r = run_seed(&args, seed).with_context(|| format!("seed {seed}"))?;
+        print!("{}", report::table(&r));
+        println!();
+        reports.push(r);
+    }
+    if reports.len() > 1 {
+        print!("{}", report::summary_table(&reports));
+    }
+    if let Some(path) = &args.json {
+        let doc = report::document(&reports);
+        let text = serde_json::to_string_pretty(&doc)?;
+        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(dir) = &args.plot {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        for r in &reports {
+            let series: Vec<(String, Vec<f64>)> = r
+                .methods
+                .iter()
+                .map(|m| (m.name.clone(), m.errors_mm.clone()))
+                .collect();
+            let path = dir.join(format!("errors-{}-seed{}.png", r.variant, r.seed));
+            plot::errors_per_target(
+                &path,
+                &format!("terminal error per target ({}, seed {})", r.variant, r.seed),
+                &series,
+            )?;
+            if let Some(t) = &r.trace {
+                let path = dir.join(format!("residuals-{}-seed{}.png", r.variant, r.seed));
+                plot::newest_residuals(
+                    &path,
+                    &format!(
+                        "{}: newest-sample residual, target {} ({}, seed {})",
+                        t.method, t.grid_index, r.variant, r.seed
+                    ),
+                    &[
+                        ("left".to_string(), t.left_px.clone()),
+                        ("right".to_string(), t.right_px.clone()),
+                    ],
+                )?;
+            }
+        }
+    }
+    Ok(())
+}
