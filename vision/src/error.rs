@@ -14,4 +14,56 @@ pub enum VisionError {
         /// Which fiducial (e.g. `tag36h11 id 3`).
         what: String,
     },
+    /// A tracker setting is out of its valid range (or NaN/infinite).
+    #[error("invalid tracker setting `{field}` = {value}: {reason}")]
+    InvalidConfig {
+        /// The setting's name, as in the config struct.
+        field: &'static str,
+        /// The offending value, printed.
+        value: String,
+        /// What the valid range is.
+        reason: &'static str,
+    },
+    /// The image cannot be searched (empty, or too large for the C library's `int` sizes).
+    #[error("unusable image {width}x{height} px: {reason}")]
+    BadImage {
+        /// Image width (px).
+        width: u32,
+        /// Image height (px).
+        height: u32,
+        /// Why it is refused.
+        reason: &'static str,
+    },
+    /// A predicted location was NaN or infinite.
+    #[error("predicted pixel ({x}, {y}) is not finite")]
+    NonFinitePrediction {
+        /// Predicted x (px).
+        x: f64,
+        /// Predicted y (px).
+        y: f64,
+    },
+    /// A tag family name that the AprilTag library does not have.
+    #[error("unknown AprilTag family `{name}` (known: {known})")]
+    UnknownFamily {
+        /// The name given.
+        name: String,
+        /// The names accepted, comma-separated.
+        known: String,
+    },
+    /// A tag id past the end of its family.
+    #[error("tag id {id} is not in family {family}, which has ids 0..{count}")]
+    TagIdOutOfRange {
+        /// Family name.
+        family: String,
+        /// The id asked for.
+        id: u32,
+        /// Number of codes in the family.
+        count: u32,
+    },
+    /// The AprilTag C library failed (returned NULL) in the named call.
+    #[error("AprilTag C library call `{call}` failed")]
+    Library {
+        /// The C function that failed.
+        call: &'static str,
+    },
 }

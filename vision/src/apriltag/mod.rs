@@ -1,0 +1,9 @@
+//! AprilTag fiducials through the AprilTag 3 C library (crate `apriltag`).
+
+mod family;
+mod tracker;
+
+pub use family::TagFamily;
+pub use tracker::{
+    AprilTagConfig, AprilTagTracker, TagRejection, TagStats, LIBRARY_PIXEL_OFFSET_PX,
+};

@@ -1,0 +1,392 @@
+//! The AprilTag tracker: the AprilTag 3 C library behind [`FiducialTracker`].
+
+use std::mem::ManuallyDrop;
+
+use apriltag_sys as sys;
+use hips::hardware::{Detection, FiducialTracker};
+use image::GrayImage;
+use nalgebra::Vector2;
+use tracing::debug;
+
+use super::family::{RawFamily, TagFamily};
+use crate::VisionError;
+
+/// Offset of the C library's pixel coordinates relative to the project's: the library puts
+/// the centre of pixel (0, 0) at (0.5, 0.5), the project at (0, 0)
+/// (`docs/conventions.md`, camera-model spec §1). Project px = library px − this.
+pub const LIBRARY_PIXEL_OFFSET_PX: f64 = 0.5;
+
+/// Row alignment (bytes) of the buffer handed to the library, as its own `image_u8_create`.
+const STRIDE_ALIGNMENT: usize = 96;
+
+/// Settings of an [`AprilTagTracker`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct AprilTagConfig {
+    /// The tag family to look for.
+    pub family: TagFamily,
+    /// The id of the tag on the end effector (the one [`FiducialTracker::find`] follows).
+    pub follow_id: u32,
+    /// Quad detection runs on an image decimated by this factor (≥ 1; 1 = full resolution).
+    /// Decoding and edge refinement always use the full image. Default 1: with 2 the C
+    /// library (3.3) leaves a bias of about +0.1 px in x and y on the centre even with
+    /// `refine_edges` (measured on rendered tags, see `tests/apriltag.rs`); 2 is ~2–4× faster.
+    pub decimation: f32,
+    /// Worker threads of the C library (≥ 1).
+    pub threads: u8,
+    /// Snap the quad edges to strong gradients in the full-resolution image
+    /// (`refine_edges`). Needed for sub-pixel corners when `decimation > 1`.
+    pub refine_edges: bool,
+    /// Standard deviation (px) of the Gaussian blur applied before quad detection
+    /// (`quad_sigma`; 0 = none, ~0.8 helps very noisy images).
+    pub sigma_px: f32,
+    /// Sharpening of the decoded bit samples (`decode_sharpening`, library default 0.25).
+    pub decode_sharpening: f64,
+    /// Bits the library tries to correct when decoding (0..=3). Larger values use much more
+    /// memory for the big families; 2 is the library's usual choice for tag36h11.
+    pub decode_hamming: u8,
+    /// Largest Hamming distance (corrected bits) accepted; decodes with more are rejected.
+    pub max_hamming: u8,
+    /// Smallest decision margin accepted (the library's confidence: mean distance of the
+    /// bit samples from the black/white threshold, in grey levels).
+    pub min_margin: f64,
+}
+
+impl Default for AprilTagConfig {
+    fn default() -> Self {
+        AprilTagConfig {
+            family: TagFamily::Tag36h11,
+            follow_id: 0,
+            decimation: 1.0,
+            threads: 1,
+            refine_edges: true,
+            sigma_px: 0.0,
+            decode_sharpening: 0.25,
+            decode_hamming: 2,
+            max_hamming: 1,
+            min_margin: 30.0,
+        }
+    }
+}
+
+impl AprilTagConfig {
+    /// Check every setting; NaN and infinity are refused.
+    pub fn validate(&self) -> Result<(), VisionError> {
+        let bad = |field, value: String, reason| VisionError::InvalidConfig {
+            field,
+            value,
+            reason,
+        };
+        if !(self.decimation.is_finite() && self.decimation >= 1.0) {
+            return Err(bad(
+                "decimation",
+                self.decimation.to_string(),
+                "must be a finite number >= 1",
+            ));
+        }
+        if self.threads == 0 {
+            return Err(bad("threads", "0".into(), "must be at least 1"));
+        }
+        if !(self.sigma_px.is_finite() && self.sigma_px >= 0.0) {
+            return Err(bad(
+                "sigma_px",
+                self.sigma_px.to_string(),
+                "must be a finite number >= 0",
+            ));
+        }
+        if !(self.decode_sharpening.is_finite() && self.decode_sharpening >= 0.0) {
+            return Err(bad(
+                "decode_sharpening",
+                self.decode_sharpening.to_string(),
+                "must be a finite number >= 0",
+            ));
+        }
+        if self.decode_hamming > 3 {
+            return Err(bad(
+                "decode_hamming",
+                self.decode_hamming.to_string(),
+                "the library corrects at most 3 bits",
+            ));
+        }
+        if self.max_hamming > self.decode_hamming {
+            return Err(bad(
+                "max_hamming",
+                self.max_hamming.to_string(),
+                "must not exceed decode_hamming (the library never returns more)",
+            ));
+        }
+        if !self.min_margin.is_finite() {
+            return Err(bad(
+                "min_margin",
+                self.min_margin.to_string(),
+                "must be finite",
+            ));
+        }
+        let count = self.family.code_count()?;
+        if self.follow_id >= count {
+            return Err(VisionError::TagIdOutOfRange {
+                family: self.family.name().to_string(),
+                id: self.follow_id,
+                count,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Why a decoded tag was not accepted.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TagRejection {
+    /// Decision margin below [`AprilTagConfig::min_margin`].
+    LowMargin {
+        /// Tag id decoded.
+        id: u32,
+        /// Its decision margin.
+        margin: f64,
+        /// The threshold.
+        min: f64,
+    },
+    /// More corrected bits than [`AprilTagConfig::max_hamming`].
+    Hamming {
+        /// Tag id decoded.
+        id: u32,
+        /// Bits corrected.
+        hamming: u32,
+        /// The threshold.
+        max: u32,
+    },
+}
+
+/// What the last search saw: raw decodes, accepted tags, and why the others were rejected.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TagStats {
+    /// Tags the library decoded (any id).
+    pub decoded: usize,
+    /// Tags accepted (any id).
+    pub accepted: usize,
+    /// Accepted tags with the followed id (set by [`FiducialTracker::find`] only).
+    pub followed: usize,
+    /// One entry per rejected decode.
+    pub rejected: Vec<TagRejection>,
+}
+
+/// The C detector with its family; drops the detector before the family it points to.
+struct LibDetector {
+    detector: ManuallyDrop<::apriltag::Detector>,
+    family: ManuallyDrop<RawFamily>,
+}
+
+impl Drop for LibDetector {
+    fn drop(&mut self) {
+        // SAFETY: each field is dropped exactly once, the detector first since it refers to
+        // the family.
+        unsafe {
+            ManuallyDrop::drop(&mut self.detector);
+            ManuallyDrop::drop(&mut self.family);
+        }
+    }
+}
+
+/// Finds AprilTags with the C library; follows one id for [`FiducialTracker`].
+///
+/// Output pixels are in the project's convention (the library's +0.5 is removed). The search
+/// always covers the whole image (the library is fast enough; `predicted_px` is not used).
+pub struct AprilTagTracker {
+    config: AprilTagConfig,
+    lib: LibDetector,
+    /// Reused library image, reallocated only when the frame size changes.
+    buffer: Option<::apriltag::Image>,
+    stats: TagStats,
+}
+
+impl std::fmt::Debug for AprilTagTracker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("AprilTagTracker")
+            .field("config", &self.config)
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+impl AprilTagTracker {
+    /// A tracker with these settings (validated).
+    pub fn new(config: AprilTagConfig) -> Result<Self, VisionError> {
+        config.validate()?;
+        let family = config.family.create_raw()?;
+        // SAFETY: `apriltag_detector_create` returns a calloc'ed detector or NULL (checked).
+        let ptr = unsafe { sys::apriltag_detector_create() };
+        if ptr.is_null() {
+            return Err(VisionError::Library {
+                call: "apriltag_detector_create",
+            });
+        }
+        // SAFETY: valid detector and family; the family outlives the detector (LibDetector).
+        unsafe {
+            sys::apriltag_detector_add_family_bits(
+                ptr,
+                family.ptr,
+                i32::from(config.decode_hamming),
+            );
+        }
+        // SAFETY: `ptr` came from `apriltag_detector_create`; the Detector now owns it.
+        let mut detector = unsafe { ::apriltag::Detector::from_raw(ptr) };
+        detector.set_decimation(config.decimation);
+        detector.set_thread_number(config.threads);
+        detector.set_refine_edges(config.refine_edges);
+        detector.set_sigma(config.sigma_px);
+        detector.set_shapening(config.decode_sharpening);
+        Ok(AprilTagTracker {
+            config,
+            lib: LibDetector {
+                detector: ManuallyDrop::new(detector),
+                family: ManuallyDrop::new(family),
+            },
+            buffer: None,
+            stats: TagStats::default(),
+        })
+    }
+
+    /// The settings in use.
+    pub fn config(&self) -> &AprilTagConfig {
+        &self.config
+    }
+
+    /// What the last call of [`AprilTagTracker::detect_all`] or `find` saw.
+    pub fn last_stats(&self) -> &TagStats {
+        &self.stats
+    }
+
+    /// Copy `image` into the reused library buffer (allocating only on a size change).
+    fn load(&mut self, image: &GrayImage) -> Result<(), VisionError> {
+        let (w, h) = image.dimensions();
+        if w == 0 || h == 0 {
+            return Err(VisionError::BadImage {
+                width: w,
+                height: h,
+                reason: "empty image",
+            });
+        }
+        if w > 1 << 15 || h > 1 << 15 {
+            return Err(VisionError::BadImage {
+                width: w,
+                height: h,
+                reason: "larger than 32768 px on a side",
+            });
+        }
+        let fits = self
+            .buffer
+            .as_ref()
+            .is_some_and(|b| b.width() == w as usize && b.height() == h as usize);
+        if !fits {
+            self.buffer = None;
+            let b =
+                ::apriltag::Image::zeros_with_alignment(w as usize, h as usize, STRIDE_ALIGNMENT)
+                    .map_err(|_| VisionError::Library {
+                    call: "image_u8_create_alignment",
+                })?;
+            self.buffer = Some(b);
+        }
+        let buf = self.buffer.as_mut().ok_or(VisionError::Library {
+            call: "image_u8_create_alignment",
+        })?;
+        let stride = buf.stride();
+        let src = image.as_raw();
+        let w = w as usize;
+        for (dst_row, src_row) in buf
+            .as_slice_mut()
+            .chunks_exact_mut(stride)
+            .zip(src.chunks_exact(w))
+        {
+            dst_row[..w].copy_from_slice(src_row);
+        }
+        Ok(())
+    }
+
+    /// Every accepted tag in `image` (any id), in the project's pixel convention. Rejections
+    /// are logged at debug level and recorded in [`AprilTagTracker::last_stats`].
+    pub fn detect_all(&mut self, image: &GrayImage) -> Result<Vec<Detection>, VisionError> {
+        self.load(image)?;
+        let buf = self.buffer.as_ref().ok_or(VisionError::Library {
+            call: "image_u8_create_alignment",
+        })?;
+        let raw = self.lib.detector.detect(buf);
+        let mut stats = TagStats {
+            decoded: raw.len(),
+            ..TagStats::default()
+        };
+        let mut out = Vec::with_capacity(raw.len());
+        for d in &raw {
+            let id = d.id() as u32;
+            let hamming = d.hamming() as u32;
+            let margin = f64::from(d.decision_margin());
+            if hamming > u32::from(self.config.max_hamming) {
+                debug!(
+                    family = %self.config.family,
+                    id, hamming, max = self.config.max_hamming,
+                    "tag rejected: too many corrected bits"
+                );
+                stats.rejected.push(TagRejection::Hamming {
+                    id,
+                    hamming,
+                    max: u32::from(self.config.max_hamming),
+                });
+                continue;
+            }
+            if margin < self.config.min_margin {
+                debug!(
+                    family = %self.config.family,
+                    id, margin, min = self.config.min_margin,
+                    "tag rejected: decision margin too low"
+                );
+                stats.rejected.push(TagRejection::LowMargin {
+                    id,
+                    margin,
+                    min: self.config.min_margin,
+                });
+                continue;
+            }
+            let to_px = |p: [f64; 2]| {
+                Vector2::new(
+                    p[0] - LIBRARY_PIXEL_OFFSET_PX,
+                    p[1] - LIBRARY_PIXEL_OFFSET_PX,
+                )
+            };
+            let c = d.corners();
+            out.push(Detection {
+                id: Some(id),
+                center: to_px(d.center()),
+                corners: Some([to_px(c[0]), to_px(c[1]), to_px(c[2]), to_px(c[3])]),
+                margin,
+            });
+        }
+        stats.accepted = out.len();
+        self.stats = stats;
+        Ok(out)
+    }
+}
+
+impl FiducialTracker for AprilTagTracker {
+    type Error = VisionError;
+
+    /// The followed tag (`follow_id`), `None` when it is not seen with enough confidence,
+    /// [`VisionError::Ambiguous`] when it is seen twice. `predicted_px` is not used.
+    fn find(
+        &mut self,
+        image: &GrayImage,
+        _predicted_px: Option<Vector2<f64>>,
+    ) -> Result<Option<Detection>, Self::Error> {
+        let all = self.detect_all(image)?;
+        let mut mine: Vec<Detection> = all
+            .into_iter()
+            .filter(|d| d.id == Some(self.config.follow_id))
+            .collect();
+        self.stats.followed = mine.len();
+        match mine.len() {
+            0 => Ok(None),
+            1 => Ok(mine.pop()),
+            count => Err(VisionError::Ambiguous {
+                count,
+                what: format!("{} id {}", self.config.family, self.config.follow_id),
+            }),
+        }
+    }
+}
