@@ -18,6 +18,8 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     // Each command lives in its own file under `cmd/`; add one variant per command here.
+    /// Find fiducials (AprilTag or blob) in image files.
+    Detect(cmd::detect::DetectArgs),
 }
 
 fn init_logging(verbose: u8) {
@@ -38,7 +40,9 @@ fn init_logging(verbose: u8) {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     init_logging(cli.verbose);
-    let result: anyhow::Result<()> = match cli.command {};
+    let result: anyhow::Result<()> = match cli.command {
+        Command::Detect(a) => cmd::detect::run(a),
+    };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
