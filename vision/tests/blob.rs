@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{draw_ellipse, rms, Canvas};
+use common::{draw_ellipse, draw_ellipse_print, rms, Canvas};
 use hips::hardware::FiducialTracker;
 use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
@@ -14,7 +14,8 @@ fn dark() -> BlobTracker {
     BlobTracker::new(BlobConfig::default()).unwrap()
 }
 
-/// Random dark discs (radius 4–12 px, roundness ≥ 0.7) on a lit plate with a lighting ramp;
+/// Random dark printed discs (radius 4–12 px, roundness ≥ 0.7, reflectance 0.25 of the plate)
+/// on a plate under uneven light (a ramp of about ±25 % across the image);
 /// returns (detection rate, centre errors (px)).
 fn sweep(seed: u64, n: usize, blur: f64, noise: f64) -> (f64, Vec<f64>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -26,7 +27,7 @@ fn sweep(seed: u64, n: usize, blur: f64, noise: f64) -> (f64, Vec<f64>) {
         let c = Vector2::new(rng.gen_range(60.0..140.0), rng.gen_range(50.0..100.0));
         let a = rng.gen_range(4.0..12.0);
         let b = a * rng.gen_range(0.7..1.0);
-        draw_ellipse(&mut canvas, c, a, b, rng.gen_range(0.0..3.1), 40.0);
+        draw_ellipse_print(&mut canvas, c, a, b, rng.gen_range(0.0..3.1), 0.25);
         canvas.blur(blur);
         let img = canvas.to_gray(noise, &mut rng);
         if let Some(d) = t.find(&img, None).unwrap() {
@@ -48,7 +49,7 @@ fn centre_accuracy_sharp() {
         e.iter().cloned().fold(0.0, f64::max)
     );
     assert_eq!(rate, 1.0);
-    assert!(rms(&e) <= 0.03, "RMS {}", rms(&e));
+    assert!(rms(&e) <= 0.01, "RMS {}", rms(&e));
 }
 
 #[test]
@@ -60,7 +61,7 @@ fn centre_accuracy_blur_and_noise() {
         e.iter().cloned().fold(0.0, f64::max)
     );
     assert_eq!(rate, 1.0);
-    assert!(rms(&e) <= 0.05, "RMS {}", rms(&e));
+    assert!(rms(&e) <= 0.04, "RMS {}", rms(&e));
 }
 
 #[test]

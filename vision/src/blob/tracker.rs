@@ -192,9 +192,12 @@ pub struct BlobStats {
 /// **Centre estimate.** The intensity-weighted centroid of the background-subtracted image
 /// over a disc-shaped window around the blob: a plane is fitted to a ring of background
 /// pixels just outside the window (so a lighting gradient does not pull the centre), each
-/// pixel's weight is its difference from that plane divided by the blob's contrast, clipped to
-/// 0..1, and the centre is the weighted mean of the pixel centres; done twice, re-centring the
-/// window. Chosen over an ellipse fit to edge points because the blur of the optics is
+/// pixel's weight is its signal divided by the blob's interior signal, clipped to 0..1, and the
+/// centre is the weighted mean of the pixel centres; done twice, re-centring the window. The
+/// signal of a dark print is relative, (background − I) / background, because a print
+/// reflects a fixed fraction of whatever light falls on it; that of a bright source is
+/// absolute, I − background, because it adds light. So under uneven light the weights stay
+/// flat over the blob and do not lean towards the brighter side. Chosen over an ellipse fit to edge points because the blur of the optics is
 /// symmetric and linear, so the weighted centroid of a blurred, anti-aliased disc is its true
 /// centre whatever the blur, with no edge detector and no threshold bias; noise averages over
 /// all the blob's pixels. (Under perspective the centre of the imaged ellipse is not the image
@@ -410,13 +413,29 @@ fn refine(
         }
         let plane = ata.lu().solve(&atb)?;
         let bg = |d: Vector2<f64>| plane[0] + plane[1] * d.x + plane[2] * d.y;
-        // Contrast: median background-subtracted level of the interior.
+        // Signal of a pixel: a dark print reflects a fixed fraction of the local light, so its
+        // signal is relative, (bg − I) / bg; a bright source adds light, so its signal is
+        // absolute, I − bg. Either way the signal is constant over the blob under uneven light.
+        let signal = |d: Vector2<f64>, i: f64| match polarity {
+            BlobPolarity::Dark => {
+                let b = bg(d);
+                if b > 0.0 {
+                    (b - i) / b
+                } else {
+                    0.0
+                }
+            }
+            BlobPolarity::Bright => i - bg(d),
+        };
+        // Interior level: median signal inside half the semi-major axis.
         let mut interior = Vec::new();
+        let mut interior_abs = Vec::new();
         for y in y0..=y1 {
             for x in x0..=x1 {
                 let d = Vector2::new(x as f64, y as f64) - center;
                 if d.norm() <= inner {
-                    interior.push(sign * (bg(d) - px(x, y)));
+                    interior.push(signal(d, px(x, y)));
+                    interior_abs.push(sign * (bg(d) - px(x, y)));
                 }
             }
         }
@@ -424,8 +443,10 @@ fn refine(
             return None;
         }
         interior.sort_by(f64::total_cmp);
-        contrast = interior[interior.len() / 2];
-        if contrast <= 0.0 {
+        interior_abs.sort_by(f64::total_cmp);
+        let level = interior[interior.len() / 2];
+        contrast = interior_abs[interior_abs.len() / 2];
+        if level <= 0.0 || contrast <= 0.0 {
             return Some(Refined { center, contrast });
         }
         let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
@@ -433,7 +454,7 @@ fn refine(
             for x in x0..=x1 {
                 let d = Vector2::new(x as f64, y as f64) - center;
                 if d.norm() <= window {
-                    let w = (sign * (bg(d) - px(x, y)) / contrast).clamp(0.0, 1.0);
+                    let w = (signal(d, px(x, y)) / level).clamp(0.0, 1.0);
                     sw += w;
                     sx += w * x as f64;
                     sy += w * y as f64;

@@ -92,6 +92,12 @@ impl Canvas {
     /// bounding box `[x0, x1] × [y0, y1]`; `shade(x, y)` returns `Some(value)` inside the
     /// shape and `None` outside (the pixel keeps its value there).
     pub fn paint<F: Fn(f64, f64) -> Option<f64>>(&mut self, bbox: [f64; 4], ss: usize, shade: F) {
+        self.paint_over(bbox, ss, |x, y, old| shade(x, y).unwrap_or(old));
+    }
+
+    /// As [`Canvas::paint`], but `shade(x, y, old)` maps the pixel's previous value to the
+    /// sample's new value (for reflectance: `old * ratio` inside the shape).
+    pub fn paint_over<F: Fn(f64, f64, f64) -> f64>(&mut self, bbox: [f64; 4], ss: usize, shade: F) {
         let [x0, y0, x1, y1] = bbox;
         let cx0 = (x0.floor() as i64 - 1).max(0);
         let cy0 = (y0.floor() as i64 - 1).max(0);
@@ -106,7 +112,7 @@ impl Canvas {
                     for i in 0..ss {
                         let x = c as f64 - 0.5 + (i as f64 + 0.5) / ss as f64;
                         let y = r as f64 - 0.5 + (j as f64 + 0.5) / ss as f64;
-                        acc += shade(x, y).unwrap_or(old);
+                        acc += shade(x, y, old);
                     }
                 }
                 self.data[idx] = acc / (ss * ss) as f64;
@@ -247,6 +253,31 @@ pub fn draw_ellipse(
         let u = c * dx + s * dy;
         let v = -s * dx + c * dy;
         ((u / a).powi(2) + (v / b).powi(2) <= 1.0).then_some(value)
+    });
+}
+
+/// A filled ellipse of reflectance `ratio` relative to the plate: multiplies the lit plate's
+/// value (a dark print under the same, possibly uneven, light).
+pub fn draw_ellipse_print(
+    canvas: &mut Canvas,
+    center: Vector2<f64>,
+    a: f64,
+    b: f64,
+    angle: f64,
+    ratio: f64,
+) {
+    let (s, c) = angle.sin_cos();
+    let r = a.max(b);
+    let bbox = [center.x - r, center.y - r, center.x + r, center.y + r];
+    canvas.paint_over(bbox, 8, |x, y, old| {
+        let (dx, dy) = (x - center.x, y - center.y);
+        let u = c * dx + s * dy;
+        let v = -s * dx + c * dy;
+        if (u / a).powi(2) + (v / b).powi(2) <= 1.0 {
+            old * ratio
+        } else {
+            old
+        }
     });
 }
 
