@@ -19,6 +19,8 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     // Each command lives in its own file under `cmd/`; add one variant per command here.
+    /// Find fiducials (AprilTag or blob) in image files.
+    Detect(cmd::detect::DetectArgs),
     /// Run the paper's simulation study on simulated hardware (Table 2, Figs. 5 and 9).
     SimStudy(cmd::sim_study::Args),
 }
@@ -42,6 +44,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     init_logging(cli.verbose);
     let result: anyhow::Result<()> = match cli.command {
+        Command::Detect(a) => cmd::detect::run(a),
         Command::SimStudy(args) => cmd::sim_study::run(args),
     };
     match result {

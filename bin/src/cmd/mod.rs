@@ -1,3 +1,3 @@
 //! One module per subcommand.
-
+pub mod detect;
 pub mod sim_study;
