@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 mod cmd;
 #[allow(dead_code)] // used by calibrate/move/demo, which land next
 mod rig;
+mod study;
 
 /// HIPS: place a lab arm's tool to a millimetre with two USB cameras.
 #[derive(Debug, Parser)]
@@ -22,6 +23,10 @@ enum Command {
     // Each command lives in its own file under `cmd/`; add one variant per command here.
     /// Inspect a JPL camera model file; project, unproject and triangulate with it.
     Model(cmd::model::ModelArgs),
+    /// Find fiducials (AprilTag or blob) in image files.
+    Detect(cmd::detect::DetectArgs),
+    /// Run the paper's simulation study on simulated hardware (Table 2, Figs. 5 and 9).
+    SimStudy(cmd::sim_study::Args),
 }
 
 fn init_logging(verbose: u8) {
@@ -44,6 +49,8 @@ fn main() -> std::process::ExitCode {
     init_logging(cli.verbose);
     let result: anyhow::Result<()> = match cli.command {
         Command::Model(args) => cmd::model::run(args),
+        Command::Detect(a) => cmd::detect::run(a),
+        Command::SimStudy(args) => cmd::sim_study::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

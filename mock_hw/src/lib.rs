@@ -1,5 +1,19 @@
 //! Simulated hardware: arm, stereo cameras, and a byte-level Dynamixel emulator.
 
+pub mod clock;
 pub mod error;
+pub mod fault;
+pub mod oracle;
+pub mod render;
+pub mod sim_arm;
+pub mod sim_camera;
+pub mod study;
+#[cfg(test)]
+mod testutil;
 
+pub use clock::SimClock;
 pub use error::MockError;
+pub use fault::{Fault, FaultPlan};
+pub use oracle::OracleStereo;
+pub use sim_arm::{GravitySag, SimArm, SimArmConfig, TruthHandle, TruthKinematics};
+pub use sim_camera::{SceneFn, SimStereo};

@@ -1,2 +1,4 @@
 //! One module per subcommand.
 pub mod model;
+pub mod detect;
+pub mod sim_study;
