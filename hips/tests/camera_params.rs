@@ -316,3 +316,32 @@ fn full_parametrisation_has_no_gauge_freedom() {
         );
     }
 }
+
+#[test]
+fn model_without_valid_field_is_refused() {
+    let all = vectors();
+    let mut m = model_of(camera(&all, "cahvor_truth_left_orthogonalized"));
+    m.r[0] = -1.2;
+    let err = ModelParams::new(&m, SPECS[0]).unwrap_err();
+    assert!(matches!(err, HipsError::InvalidModel { .. }), "{err}");
+}
+
+#[test]
+fn extrinsics_fit_moves_only_the_pose() {
+    let all = vectors();
+    let m = model_of(camera(&all, "cahvore_perspective_L1"));
+    let mut mp = ModelParams::new(&m, SPECS[4]).unwrap();
+    let mut x = mp.values();
+    x[1] += 0.1;
+    x[4] += 0.2;
+    mp.set_values(&x).unwrap();
+    let moved = mp.model();
+    let (a, b) = (m.without_r0().internal(), moved.internal());
+    assert!((a.hs - b.hs).abs() < 1e-9 && (a.vc - b.vc).abs() < 1e-9);
+    assert!((a.theta - b.theta).abs() < 1e-12);
+    assert!((moved.c - m.c - Vector3::new(0.0, 0.2, 0.0)).norm() < 1e-15);
+    let g = m.without_r0();
+    assert!((moved.o.dot(&moved.a) - g.o.dot(&g.a)).abs() < 1e-12);
+    assert_eq!(moved.r, m.without_r0().r);
+    assert_eq!(moved.e, m.e);
+}

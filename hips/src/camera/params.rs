@@ -95,8 +95,17 @@ fn left_jacobian(phi: &Vector3<f64>) -> Matrix3<f64> {
 impl ModelParams {
     /// Parametrise `model`. The r0 gauge map ([`CameraModel::without_r0`]) is applied first,
     /// so the model at the initial values has r0 = 0 and the same pixels. Errors with
-    /// [`HipsError::InvalidModel`] for a mirrored or degenerate model.
+    /// [`HipsError::InvalidModel`] for a mirrored or degenerate model, or one with
+    /// `1 + r0 ≤ 0` (no valid field).
     pub fn new(model: &CameraModel, spec: ParamSpec) -> Result<Self> {
+        if !matches!(model.kind, ModelKind::Cahv) && !(1.0 + model.r[0] > 0.0) {
+            return Err(HipsError::InvalidModel {
+                reason: format!(
+                    "1 + r0 = {} ≤ 0: the model has no valid field",
+                    1.0 + model.r[0]
+                ),
+            });
+        }
         let m = model.without_r0();
         let pin = Pinhole::from_model(&m)?;
         let rot0 = pin.camera_from_world.rotation.to_rotation_matrix();

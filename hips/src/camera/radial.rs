@@ -98,14 +98,17 @@ pub(crate) fn invert(r: &Vector3<f64>, target: f64) -> Result<(f64, f64), Invert
         let g = value(r, rho) - target;
         if g > 0.0 {
             hi = rho;
-        } else {
+        } else if g < 0.0 {
             lo = rho;
         }
         let d = slope(r, rho);
-        let mut next = rho - g / d;
-        if !(d > 0.0 && next > lo && next < hi) {
-            next = 0.5 * (lo + hi);
-        }
+        let newton = rho - g / d;
+        // Newton inside the bracket (inclusive, so a converged iterate stays put), else bisect.
+        let next = if d > 0.0 && newton >= lo && newton <= hi {
+            newton
+        } else {
+            0.5 * (lo + hi)
+        };
         let step = (next - rho).abs();
         rho = next;
         if step <= 1e-15 * rho.max(1e-300) || hi - lo <= 1e-16 * hi {
@@ -143,9 +146,12 @@ mod tests {
     fn no_fold_when_monotonic() {
         let r = Vector3::new(0.0, -0.275, 0.0482);
         assert!(fold_limit_sq(&r).is_infinite());
-        let (rho, d) = invert(&r, 3.0).unwrap();
-        assert!((value(&r, rho) - 3.0).abs() < 1e-14);
-        assert!(d > 0.0);
+        for target in [0.1, 0.5, 1.0, 3.0] {
+            let (rho, d) = invert(&r, target).unwrap();
+            assert!((value(&r, rho) - target).abs() < 1e-14 * target.max(1.0));
+            assert!(d > 0.0);
+            assert!((d - slope(&r, rho)).abs() == 0.0);
+        }
     }
 
     #[test]
