@@ -4,6 +4,17 @@
 //! are whatever the model was made in (metres inside this project; JPL files are often cm):
 //! C, E, points and ray origins share that unit. H and V are in pixels, A and O unit vectors,
 //! R dimensionless. Pixels follow `docs/conventions.md`.
+//!
+//! * Projection (`project.rs`): [`CameraModel::project`], [`CameraModel::project_with_jacobian`]
+//!   (∂q/∂P), [`CameraModel::project_with_param_jacobian`] (∂q/∂(C, A, H, V, O, R, E)). Points
+//!   behind the camera, outside the CAHVORE field or past the distortion fold are errors.
+//! * Unprojection (`unproject.rs`): [`CameraModel::unproject`] gives a [`Ray`] with origin
+//!   (pixel-dependent for noncentral CAHVORE), unit direction and their exact pixel partials.
+//! * Per model: `cahv.rs` (linear core), `cahvor.rs`, `cahvore.rs`; `radial.rs` (the radial
+//!   polynomial, its fold and its inverse).
+//! * `internal.rs` ([`Internal`]: hs, hc, vs, vc, θ), `pinhole.rs` ([`Pinhole`], exact with
+//!   skew), `mrcal.rs` ([`MrcalModel`]), `gauge.rs` ([`CameraModel::without_r0`]),
+//!   `params.rs` ([`ModelParams`]: the minimal parametrisation for least squares).
 
 // Checks are written `!(x > 0.0)` on purpose: they must also reject NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
