@@ -94,7 +94,7 @@ impl Default for IkOptions {
             position_tolerance_m: 1e-7,
             orientation_tolerance_rad: 1e-7,
             max_iterations: 200,
-            restarts: 16,
+            restarts: 48,
             orientation_weight_m: 0.1,
             max_step_rad: 0.5,
             singular_condition: 1e3,
@@ -141,6 +141,7 @@ pub struct IkSolution {
 }
 
 /// Result of one DLS run.
+#[derive(Clone)]
 struct Attempt {
     q: Vec<f64>,
     pos_err: f64,
@@ -247,22 +248,28 @@ impl Chain {
             Branch::Prefer(s) | Branch::Require(s) => Some(s),
         };
         let starts = self.ik_starts(seed, sign, opts.restarts);
-        let mut best = match self.ik_search(target_m, &point, &starts, sign, opts) {
+        let failed = match self.ik_search(target_m, &point, &starts, sign, opts) {
             Ok(sol) => return Ok(sol),
-            Err(best) => best,
+            Err(failed) => failed,
         };
+        let mut best = failed.first().cloned();
         // With an orientation constraint the weighted least squares trades orientation for
         // position; the distance reported is to the closest point that keeps the constraint,
-        // so search again with the orientation made (nearly) hard.
+        // so polish the best few attempts with the orientation made (nearly) hard.
         if opts.orientation.is_some() {
             let hard = IkOptions {
                 orientation_weight_m: opts.orientation_weight_m * 1e3,
                 max_iterations: opts.max_iterations * 2,
                 ..opts.clone()
             };
-            match self.ik_search(target_m, &point, &starts, sign, &hard) {
+            let polish: Vec<Vec<f64>> = failed.iter().take(4).map(|a| a.q.clone()).collect();
+            match self.ik_search(target_m, &point, &polish, sign, &hard) {
                 Ok(sol) => return Ok(sol),
-                Err(b) => best = b.or(best),
+                Err(b) => {
+                    if let Some(first) = b.into_iter().next() {
+                        best = Some(first);
+                    }
+                }
             }
         }
         let (distance_m, reason) = match best {
@@ -300,8 +307,8 @@ impl Chain {
         })
     }
 
-    /// Runs DLS from each start; the first accepted solution, or the best failed attempt
-    /// (on-branch attempts first, then lowest cost).
+    /// Runs DLS from each start; the first accepted solution, or all failed attempts sorted
+    /// best first (on-branch attempts first, then lowest cost).
     fn ik_search(
         &self,
         target: &Vector3<f64>,
@@ -309,9 +316,9 @@ impl Chain {
         starts: &[Vec<f64>],
         sign: Option<JointSign>,
         opts: &IkOptions,
-    ) -> std::result::Result<IkSolution, Option<Attempt>> {
+    ) -> std::result::Result<IkSolution, Vec<Attempt>> {
         let mut fallback: Option<(Attempt, usize)> = None; // converged, off the preferred branch
-        let mut best_failed: Option<Attempt> = None;
+        let mut failed: Vec<Attempt> = Vec::new();
         for (k, start) in starts.iter().enumerate() {
             let a = self.dls(target, point, start.clone(), opts);
             let on_branch = sign.is_none_or(|s| s.holds(&a.q));
@@ -324,21 +331,17 @@ impl Chain {
                 }
                 continue;
             }
-            let better = match &best_failed {
-                None => true,
-                Some(b) => {
-                    let b_on = sign.is_none_or(|s| s.holds(&b.q));
-                    (on_branch && !b_on) || (on_branch == b_on && a.cost < b.cost)
-                }
-            };
-            if better {
-                best_failed = Some(a);
-            }
+            failed.push(a);
         }
-        match fallback {
-            Some((a, k)) => Ok(self.finish(a, k, point, opts)),
-            None => Err(best_failed),
+        if let Some((a, k)) = fallback {
+            return Ok(self.finish(a, k, point, opts));
         }
+        let key = |a: &Attempt| (!sign.is_none_or(|s| s.holds(&a.q)), a.cost);
+        failed.sort_by(|a, b| {
+            let (ka, kb) = (key(a), key(b));
+            ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1))
+        });
+        Err(failed)
     }
 
     /// The starts: the seed (clamped into the limits), then `restarts` Halton points over the
@@ -491,13 +494,23 @@ impl Chain {
                 .collect();
             match self.ik_eval(&trial, target, point, opts) {
                 Some((e2, j2, p2, o2)) if e2.norm_squared() < cost => {
+                    let moved = (0..n).map(|i| (trial[i] - q[i]).abs()).fold(0.0, f64::max);
+                    let new_cost = e2.norm_squared();
+                    let gain = (cost - new_cost) / cost;
                     q = trial;
                     e = e2;
                     j = j2;
                     pos_err = p2;
                     ori_err = o2;
-                    cost = e.norm_squared();
+                    cost = new_cost;
                     lambda = (lambda * 0.3).max(1e-9);
+                    // Stagnation away from the target: a local minimum (or the closest point
+                    // of an unreachable target) has been reached.
+                    if !converged(pos_err, ori_err)
+                        && (moved < 1e-10 || gain < 1e-9 || self.stationary(&q, &j, &e))
+                    {
+                        break;
+                    }
                 }
                 _ => {
                     lambda *= 5.0;
@@ -515,6 +528,20 @@ impl Chain {
             cost,
             iterations: it,
         }
+    }
+
+    /// Whether `q` is a (limit-constrained) stationary point of the weighted cost: the
+    /// residual is orthogonal to every direction the free joints can move, to 1e-7 relative.
+    fn stationary(&self, q: &[f64], j: &DMatrix<f64>, e: &DVector<f64>) -> bool {
+        let mut g = j.transpose() * e;
+        for (i, joint) in self.joints().iter().enumerate() {
+            let lim = joint.limits();
+            if (q[i] <= lim.lower && g[i] < 0.0) || (q[i] >= lim.upper && g[i] > 0.0) {
+                g[i] = 0.0;
+            }
+        }
+        let scale = e.norm() * j.norm();
+        scale > 0.0 && g.norm() < 1e-7 * scale
     }
 
     fn finish(
