@@ -8,7 +8,8 @@
 //!   style) and revolute joints, a tip transform to the flange, fiducial and tool points.
 //! * [`fk`]: positions, `world_from_flange`, 3×n and 6×n geometric Jacobians.
 //! * [`params`]: [`Perturbation`], `Chain::with_perturbation`, `Chain::fk_param_jacobian`.
-//! * [`ik`]: damped least squares with limits, orientation constraints, branches.
+//! * [`ik`]: damped least squares with limits; [`ik_options`]: orientation constraints,
+//!   branches, options, the solution.
 //! * [`analytic`]: the paper arm's closed-form IK.
 //! * [`arm_config`]: the `[arm]` TOML table; [`urdf`]: URDF loading.
 //! * [`presets`]: `Chain::paper_arm()`, `Chain::openmanipulator_x()`.
@@ -18,6 +19,7 @@ pub mod arm_config;
 pub mod chain;
 pub mod fk;
 pub mod ik;
+pub mod ik_options;
 pub mod origin;
 pub mod params;
 pub mod presets;

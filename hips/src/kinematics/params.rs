@@ -148,9 +148,19 @@ impl Chain {
     /// `∂P/∂(origin_xyz_i) = R(world_from_parent_i)`, `∂P/∂(tip_xyz) = R(world_from_last_joint)`,
     /// `∂P/∂(zero_offset_i) = a_i × (P − o_i)`.
     pub fn fk_param_jacobian(&self, q: &[f64]) -> Result<(Vector3<f64>, Matrix3xX<f64>)> {
+        self.point_param_jacobian(q, self.fiducial())
+    }
+
+    /// As [`fk_param_jacobian`](Self::fk_param_jacobian) for any point fixed in the flange
+    /// frame (m), e.g. the tool point.
+    pub fn point_param_jacobian(
+        &self,
+        q: &[f64],
+        point_in_flange: &Vector3<f64>,
+    ) -> Result<(Vector3<f64>, Matrix3xX<f64>)> {
         let n = self.dof();
         let pose = self.pose(q)?;
-        let p = pose.point(self.fiducial());
+        let p = pose.point(point_in_flange);
         let mut jac = Matrix3xX::zeros(self.param_count());
         for i in 0..n {
             let r = pose.world_from_parent(i).rotation.to_rotation_matrix();
@@ -216,6 +226,30 @@ mod tests {
                 "param {k}: {fd} vs {}",
                 jac.column(k)
             );
+        }
+    }
+
+    #[test]
+    fn tool_point_param_jacobian_matches_finite_differences() {
+        let c = Chain::paper_arm()
+            .with_tool(Vector3::new(0.03, 0.01, -0.02))
+            .unwrap();
+        let q = [0.3, 0.2, 0.7, -0.5];
+        let (p0, jac) = c.point_param_jacobian(&q, c.tool()).unwrap();
+        assert!((p0 - c.tool_position(&q).unwrap()).norm() < 1e-15);
+        let h = 1e-6;
+        for k in 0..c.param_count() {
+            let mut v = DVector::zeros(c.param_count());
+            v[k] = h;
+            let cp = c
+                .with_perturbation(&Perturbation::from_vector(4, &v).unwrap())
+                .unwrap();
+            v[k] = -h;
+            let cm = c
+                .with_perturbation(&Perturbation::from_vector(4, &v).unwrap())
+                .unwrap();
+            let fd = (cp.tool_position(&q).unwrap() - cm.tool_position(&q).unwrap()) / (2.0 * h);
+            assert!((fd - jac.column(k)).norm() < 1e-8, "param {k}");
         }
     }
 
