@@ -111,6 +111,20 @@ impl Chain {
         names
     }
 
+    /// The present values of the kinematic parameters, in vector order (m and rad): the
+    /// joint origin translations, the tip translation, the joint zero offsets. A perturbed
+    /// chain has `param_values() = nominal.param_values() + delta.to_vector()`.
+    pub fn param_values(&self) -> DVector<f64> {
+        let n = self.dof();
+        let mut v = DVector::zeros(self.param_count());
+        for (i, j) in self.joints().iter().enumerate() {
+            v.fixed_rows_mut::<3>(3 * i).copy_from(&j.origin().xyz);
+            v[3 * (n + 1) + i] = j.zero_offset();
+        }
+        v.fixed_rows_mut::<3>(3 * n).copy_from(&self.tip().xyz);
+        v
+    }
+
     /// The chain with `delta` added to its link translations and joint zero offsets.
     /// Refuses a perturbation for another number of joints or with non-finite values.
     pub fn with_perturbation(&self, delta: &Perturbation) -> Result<Chain> {
@@ -262,6 +276,9 @@ mod tests {
         p.origin_xyz[3].x = 0.006;
         p.tip_xyz.x = 0.005;
         let perturbed = nominal.with_perturbation(&p).unwrap();
+        let dv = perturbed.param_values() - nominal.param_values() - p.to_vector();
+        assert!(dv.norm() < 1e-15);
+        assert!((nominal.param_values()[6] - 0.35).abs() < 1e-15);
         let q = [0.2, 0.3, 0.8, -0.4];
         let a = perturbed.fiducial_position(&q).unwrap();
         let b = truth.fiducial_position(&q).unwrap();
