@@ -268,7 +268,13 @@ fn six_dof() -> Chain {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+    // Fixed seed: the suite repeats exactly (docs/conventions.md, Randomness). Checked by hand
+    // with random seeds and PROPTEST_CASES=500..1000.
+    #![proptest_config(ProptestConfig {
+        cases: 24,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(2007),
+        ..ProptestConfig::default()
+    })]
 
     /// Paper arm: FK of a random elbow-up pose, then IK with that pose's pitch, from zero.
     #[test]
