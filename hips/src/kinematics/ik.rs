@@ -7,140 +7,22 @@
 //!   arm can do (the paper's arm, the OpenManipulator-X);
 //! * [`OrientationConstraint::ToolAxis`]: the tool axis along a given world direction (5/6-DOF).
 //!
-//! Each iteration solves `(JᵀJ + λ²I) Δq = Jᵀe` on the weighted task residual `e`
+//! The problem statement types are in [`ik_options`](super::ik_options). Each iteration
+//! solves `(JᵀJ + λ²I) Δq = Jᵀe` (through the SVD of `J`) on the weighted task residual `e`
 //! (orientation rows scaled by [`IkOptions::orientation_weight_m`] so all rows are metres),
 //! freezes joints that sit on a limit and would be pushed past it, clamps into the limits, and
 //! adapts `λ` Levenberg–Marquardt style. The seed is tried first, then a deterministic spread
 //! of starts (a Halton sequence over the joint limits).
 
-use nalgebra::{DMatrix, DVector, Unit, Vector3};
+use nalgebra::{DMatrix, DVector, Vector3};
 
 use super::chain::Chain;
 use super::fk::ChainPose;
+pub use super::ik_options::{Branch, IkOptions, IkSolution, JointSign, OrientationConstraint};
 use crate::error::{HipsError, Result};
 
-/// An orientation requirement on the tool axis, in addition to the position target.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum OrientationConstraint {
-    /// Tool axis at this angle (rad) below the horizontal plane (the plane normal to
-    /// [`Chain::down`]); positive is below. For the paper arm this is `a4 = q2 + q3 + q4`.
-    /// Must be within ±π/2.
-    ToolPitch(f64),
-    /// Tool axis along this world direction (unit).
-    ToolAxis(Unit<Vector3<f64>>),
-}
-
-/// The sign of one joint's value, used to select an IK branch.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct JointSign {
-    /// Joint index in the chain (0-based).
-    pub joint: usize,
-    /// `true`: the joint value must be > 0; `false`: < 0.
-    pub positive: bool,
-}
-
-impl JointSign {
-    /// Whether `q` is on this branch.
-    pub fn holds(&self, q: &[f64]) -> bool {
-        q.get(self.joint)
-            .is_some_and(|&v| if self.positive { v > 0.0 } else { v < 0.0 })
-    }
-}
-
-/// Which IK branch to return.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Branch {
-    /// The first solution found.
-    #[default]
-    Any,
-    /// A solution on this branch if one is found, otherwise any solution.
-    Prefer(JointSign),
-    /// Only solutions on this branch; none is [`HipsError::Unreachable`].
-    Require(JointSign),
-}
-
-/// Settings of [`Chain::solve_ik`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct IkOptions {
-    /// Orientation requirement, if any.
-    pub orientation: Option<OrientationConstraint>,
-    /// Branch selection.
-    pub branch: Branch,
-    /// The point that goes to the target, in the flange frame (m); `None` is the tool point.
-    pub point_in_flange: Option<Vector3<f64>>,
-    /// Converged when the position error is below this (m).
-    pub position_tolerance_m: f64,
-    /// Converged when the orientation error is below this (rad).
-    pub orientation_tolerance_rad: f64,
-    /// Iterations per start.
-    pub max_iterations: usize,
-    /// Extra starts after the seed.
-    pub restarts: usize,
-    /// Length (m) that one radian of orientation error counts as.
-    pub orientation_weight_m: f64,
-    /// Largest joint change per iteration (rad).
-    pub max_step_rad: f64,
-    /// A solution whose task Jacobian condition number exceeds this is flagged
-    /// [`IkSolution::near_singular`].
-    pub singular_condition: f64,
-}
-
-impl Default for IkOptions {
-    fn default() -> Self {
-        Self {
-            orientation: None,
-            branch: Branch::Any,
-            point_in_flange: None,
-            position_tolerance_m: 1e-7,
-            orientation_tolerance_rad: 1e-7,
-            max_iterations: 200,
-            restarts: 16,
-            orientation_weight_m: 0.1,
-            max_step_rad: 0.5,
-            singular_condition: 1e3,
-        }
-    }
-}
-
-impl IkOptions {
-    /// Defaults with a tool pitch (rad) below horizontal.
-    pub fn tool_pitch(pitch_rad: f64) -> Self {
-        Self {
-            orientation: Some(OrientationConstraint::ToolPitch(pitch_rad)),
-            ..Self::default()
-        }
-    }
-
-    /// The same options with `branch`.
-    pub fn with_branch(mut self, branch: Branch) -> Self {
-        self.branch = branch;
-        self
-    }
-}
-
-/// A solved IK problem.
-#[derive(Debug, Clone, PartialEq)]
-pub struct IkSolution {
-    /// Joint values (rad), within the limits.
-    pub q: Vec<f64>,
-    /// Distance from the point to the target (m).
-    pub position_error_m: f64,
-    /// Orientation error (rad): pitch difference or angle between axes; 0 without constraint.
-    pub orientation_error_rad: f64,
-    /// Iterations used by the start that converged.
-    pub iterations: usize,
-    /// Which start converged: 0 is the seed.
-    pub start: usize,
-    /// Condition number of the weighted task Jacobian at the solution: σ₁/σₖ over the task's
-    /// k dimensions (3 position, +1 tool pitch, +2 tool axis); infinite when singular.
-    pub condition: f64,
-    /// `condition` exceeds [`IkOptions::singular_condition`]: the target is near a singular
-    /// configuration (outstretched, folded, wrist on the yaw axis); small target errors move the
-    /// joints a lot.
-    pub near_singular: bool,
-}
-
 /// Result of one DLS run.
+#[derive(Clone)]
 struct Attempt {
     q: Vec<f64>,
     pos_err: f64,
@@ -247,22 +129,28 @@ impl Chain {
             Branch::Prefer(s) | Branch::Require(s) => Some(s),
         };
         let starts = self.ik_starts(seed, sign, opts.restarts);
-        let mut best = match self.ik_search(target_m, &point, &starts, sign, opts) {
+        let failed = match self.ik_search(target_m, &point, &starts, sign, opts) {
             Ok(sol) => return Ok(sol),
-            Err(best) => best,
+            Err(failed) => failed,
         };
+        let mut best = failed.first().cloned();
         // With an orientation constraint the weighted least squares trades orientation for
         // position; the distance reported is to the closest point that keeps the constraint,
-        // so search again with the orientation made (nearly) hard.
+        // so polish the best few attempts with the orientation made (nearly) hard.
         if opts.orientation.is_some() {
             let hard = IkOptions {
                 orientation_weight_m: opts.orientation_weight_m * 1e3,
                 max_iterations: opts.max_iterations * 2,
                 ..opts.clone()
             };
-            match self.ik_search(target_m, &point, &starts, sign, &hard) {
+            let polish: Vec<Vec<f64>> = failed.iter().take(4).map(|a| a.q.clone()).collect();
+            match self.ik_search(target_m, &point, &polish, sign, &hard) {
                 Ok(sol) => return Ok(sol),
-                Err(b) => best = b.or(best),
+                Err(b) => {
+                    if let Some(first) = b.into_iter().next() {
+                        best = Some(first);
+                    }
+                }
             }
         }
         let (distance_m, reason) = match best {
@@ -300,8 +188,8 @@ impl Chain {
         })
     }
 
-    /// Runs DLS from each start; the first accepted solution, or the best failed attempt
-    /// (on-branch attempts first, then lowest cost).
+    /// Runs DLS from each start; the first accepted solution, or all failed attempts sorted
+    /// best first (on-branch attempts first, then lowest cost).
     fn ik_search(
         &self,
         target: &Vector3<f64>,
@@ -309,9 +197,9 @@ impl Chain {
         starts: &[Vec<f64>],
         sign: Option<JointSign>,
         opts: &IkOptions,
-    ) -> std::result::Result<IkSolution, Option<Attempt>> {
+    ) -> std::result::Result<IkSolution, Vec<Attempt>> {
         let mut fallback: Option<(Attempt, usize)> = None; // converged, off the preferred branch
-        let mut best_failed: Option<Attempt> = None;
+        let mut failed: Vec<Attempt> = Vec::new();
         for (k, start) in starts.iter().enumerate() {
             let a = self.dls(target, point, start.clone(), opts);
             let on_branch = sign.is_none_or(|s| s.holds(&a.q));
@@ -324,21 +212,17 @@ impl Chain {
                 }
                 continue;
             }
-            let better = match &best_failed {
-                None => true,
-                Some(b) => {
-                    let b_on = sign.is_none_or(|s| s.holds(&b.q));
-                    (on_branch && !b_on) || (on_branch == b_on && a.cost < b.cost)
-                }
-            };
-            if better {
-                best_failed = Some(a);
-            }
+            failed.push(a);
         }
-        match fallback {
-            Some((a, k)) => Ok(self.finish(a, k, point, opts)),
-            None => Err(best_failed),
+        if let Some((a, k)) = fallback {
+            return Ok(self.finish(a, k, point, opts));
         }
+        let key = |a: &Attempt| (!sign.is_none_or(|s| s.holds(&a.q)), a.cost);
+        failed.sort_by(|a, b| {
+            let (ka, kb) = (key(a), key(b));
+            ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1))
+        });
+        Err(failed)
     }
 
     /// The starts: the seed (clamped into the limits), then `restarts` Halton points over the
@@ -491,13 +375,23 @@ impl Chain {
                 .collect();
             match self.ik_eval(&trial, target, point, opts) {
                 Some((e2, j2, p2, o2)) if e2.norm_squared() < cost => {
+                    let moved = (0..n).map(|i| (trial[i] - q[i]).abs()).fold(0.0, f64::max);
+                    let new_cost = e2.norm_squared();
+                    let gain = (cost - new_cost) / cost;
                     q = trial;
                     e = e2;
                     j = j2;
                     pos_err = p2;
                     ori_err = o2;
-                    cost = e.norm_squared();
+                    cost = new_cost;
                     lambda = (lambda * 0.3).max(1e-9);
+                    // Stagnation away from the target: a local minimum (or the closest point
+                    // of an unreachable target) has been reached.
+                    if !converged(pos_err, ori_err)
+                        && (moved < 1e-10 || gain < 1e-9 || self.stationary(&q, &j, &e))
+                    {
+                        break;
+                    }
                 }
                 _ => {
                     lambda *= 5.0;
@@ -515,6 +409,20 @@ impl Chain {
             cost,
             iterations: it,
         }
+    }
+
+    /// Whether `q` is a (limit-constrained) stationary point of the weighted cost: the
+    /// residual is orthogonal to every direction the free joints can move, to 1e-7 relative.
+    fn stationary(&self, q: &[f64], j: &DMatrix<f64>, e: &DVector<f64>) -> bool {
+        let mut g = j.transpose() * e;
+        for (i, joint) in self.joints().iter().enumerate() {
+            let lim = joint.limits();
+            if (q[i] <= lim.lower && g[i] < 0.0) || (q[i] >= lim.upper && g[i] > 0.0) {
+                g[i] = 0.0;
+            }
+        }
+        let scale = e.norm() * j.norm();
+        scale > 0.0 && g.norm() < 1e-7 * scale
     }
 
     fn finish(

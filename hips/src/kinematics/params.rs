@@ -111,6 +111,20 @@ impl Chain {
         names
     }
 
+    /// The present values of the kinematic parameters, in vector order (m and rad): the
+    /// joint origin translations, the tip translation, the joint zero offsets. A perturbed
+    /// chain has `param_values() = nominal.param_values() + delta.to_vector()`.
+    pub fn param_values(&self) -> DVector<f64> {
+        let n = self.dof();
+        let mut v = DVector::zeros(self.param_count());
+        for (i, j) in self.joints().iter().enumerate() {
+            v.fixed_rows_mut::<3>(3 * i).copy_from(&j.origin().xyz);
+            v[3 * (n + 1) + i] = j.zero_offset();
+        }
+        v.fixed_rows_mut::<3>(3 * n).copy_from(&self.tip().xyz);
+        v
+    }
+
     /// The chain with `delta` added to its link translations and joint zero offsets.
     /// Refuses a perturbation for another number of joints or with non-finite values.
     pub fn with_perturbation(&self, delta: &Perturbation) -> Result<Chain> {
@@ -148,9 +162,19 @@ impl Chain {
     /// `∂P/∂(origin_xyz_i) = R(world_from_parent_i)`, `∂P/∂(tip_xyz) = R(world_from_last_joint)`,
     /// `∂P/∂(zero_offset_i) = a_i × (P − o_i)`.
     pub fn fk_param_jacobian(&self, q: &[f64]) -> Result<(Vector3<f64>, Matrix3xX<f64>)> {
+        self.point_param_jacobian(q, self.fiducial())
+    }
+
+    /// As [`fk_param_jacobian`](Self::fk_param_jacobian) for any point fixed in the flange
+    /// frame (m), e.g. the tool point.
+    pub fn point_param_jacobian(
+        &self,
+        q: &[f64],
+        point_in_flange: &Vector3<f64>,
+    ) -> Result<(Vector3<f64>, Matrix3xX<f64>)> {
         let n = self.dof();
         let pose = self.pose(q)?;
-        let p = pose.point(self.fiducial());
+        let p = pose.point(point_in_flange);
         let mut jac = Matrix3xX::zeros(self.param_count());
         for i in 0..n {
             let r = pose.world_from_parent(i).rotation.to_rotation_matrix();
@@ -220,6 +244,30 @@ mod tests {
     }
 
     #[test]
+    fn tool_point_param_jacobian_matches_finite_differences() {
+        let c = Chain::paper_arm()
+            .with_tool(Vector3::new(0.03, 0.01, -0.02))
+            .unwrap();
+        let q = [0.3, 0.2, 0.7, -0.5];
+        let (p0, jac) = c.point_param_jacobian(&q, c.tool()).unwrap();
+        assert!((p0 - c.tool_position(&q).unwrap()).norm() < 1e-15);
+        let h = 1e-6;
+        for k in 0..c.param_count() {
+            let mut v = DVector::zeros(c.param_count());
+            v[k] = h;
+            let cp = c
+                .with_perturbation(&Perturbation::from_vector(4, &v).unwrap())
+                .unwrap();
+            v[k] = -h;
+            let cm = c
+                .with_perturbation(&Perturbation::from_vector(4, &v).unwrap())
+                .unwrap();
+            let fd = (cp.tool_position(&q).unwrap() - cm.tool_position(&q).unwrap()) / (2.0 * h);
+            assert!((fd - jac.column(k)).norm() < 1e-8, "param {k}");
+        }
+    }
+
+    #[test]
     fn paper_truth_arm_is_a_perturbation() {
         let nominal = Chain::paper_arm();
         let truth = Chain::paper_arm_with_lengths([0.36, 0.306, 0.105]).unwrap();
@@ -228,6 +276,9 @@ mod tests {
         p.origin_xyz[3].x = 0.006;
         p.tip_xyz.x = 0.005;
         let perturbed = nominal.with_perturbation(&p).unwrap();
+        let dv = perturbed.param_values() - nominal.param_values() - p.to_vector();
+        assert!(dv.norm() < 1e-15);
+        assert!((nominal.param_values()[6] - 0.35).abs() < 1e-15);
         let q = [0.2, 0.3, 0.8, -0.4];
         let a = perturbed.fiducial_position(&q).unwrap();
         let b = truth.fiducial_position(&q).unwrap();
