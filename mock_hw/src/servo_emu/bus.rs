@@ -1,0 +1,590 @@
+//! The emulated bus: a set of servos on one line, turning each received instruction packet into
+//! the status packets the servos would send, in the order they would send them.
+
+use std::time::Duration;
+
+use super::clock::{Clock, ClockMode};
+use super::control_table::ServoModel;
+use super::faults::{Fault, FaultPlan, ReplyFate};
+use super::packet::{
+    encode_status, Decoded, Instruction, InstructionPacket, StatusError, BROADCAST_ID,
+};
+use super::servo::{PresentHook, Servo};
+
+/// One status packet ready for the wire.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Reply {
+    /// Servo that sends it.
+    pub id: u8,
+    /// Encoded bytes.
+    pub bytes: Vec<u8>,
+    /// Wait before sending (return delay time plus injected delay), real time.
+    pub delay: Duration,
+}
+
+/// Counters of what the bus saw, for tests and benches.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct BusStats {
+    /// Instruction packets with a valid CRC.
+    pub packets: u64,
+    /// Packets with a bad CRC.
+    pub bad_crc: u64,
+    /// Status packets sent.
+    pub replies: u64,
+    /// Replies withheld by faults or silent servos.
+    pub withheld: u64,
+}
+
+/// The servos on one emulated line.
+pub struct ServoBus {
+    servos: Vec<Servo>,
+    clock: Clock,
+    faults: FaultPlan,
+    hook: Option<PresentHook>,
+    stats: BusStats,
+}
+
+impl std::fmt::Debug for ServoBus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ServoBus")
+            .field("servos", &self.servos)
+            .field("clock", &self.clock)
+            .field("faults", &self.faults)
+            .field("hook", &self.hook.is_some())
+            .field("stats", &self.stats)
+            .finish()
+    }
+}
+
+impl ServoBus {
+    /// A bus with the given servos, each `(model, id)` at factory defaults with the given Baud
+    /// Rate register value, resting at the centre (2048 counts).
+    pub fn new(servos: &[(ServoModel, u8)], baud_code: u8, clock: ClockMode) -> Self {
+        Self {
+            servos: servos
+                .iter()
+                .map(|&(m, id)| Servo::new(m, id, baud_code, 2048))
+                .collect(),
+            clock: Clock::new(clock),
+            faults: FaultPlan::new(),
+            hook: None,
+            stats: BusStats::default(),
+        }
+    }
+
+    /// Emulator time.
+    pub fn now(&self) -> Duration {
+        self.clock.now()
+    }
+
+    /// What the bus has seen so far.
+    pub fn stats(&self) -> BusStats {
+        self.stats
+    }
+
+    /// Add an injected fault.
+    pub fn inject(&mut self, fault: Fault) {
+        self.faults.push(fault);
+    }
+
+    /// Remove all injected faults.
+    pub fn clear_faults(&mut self) {
+        self.faults.clear();
+    }
+
+    /// Install (or remove) the present-position hook for all servos.
+    pub fn set_present_hook(&mut self, hook: Option<PresentHook>) {
+        self.hook = hook;
+    }
+
+    /// The servo with this id, if on the bus.
+    pub fn servo(&self, id: u8) -> Option<&Servo> {
+        self.servos.iter().find(|s| s.id() == id)
+    }
+
+    /// The servo with this id, mutable.
+    pub fn servo_mut(&mut self, id: u8) -> Option<&mut Servo> {
+        self.servos.iter_mut().find(|s| s.id() == id)
+    }
+
+    /// All servos, in the order they were added.
+    pub fn servos(&self) -> &[Servo] {
+        &self.servos
+    }
+
+    /// Advance servo motion by `dt` of emulator time.
+    pub fn advance(&mut self, dt: Duration) {
+        self.clock.advance(dt);
+        self.tick(dt);
+    }
+
+    /// Bring a real-time clock up to date (motion included).
+    pub fn catch_up(&mut self) {
+        let dt = self.clock.catch_up();
+        self.tick(dt);
+    }
+
+    fn tick(&mut self, dt: Duration) {
+        let now = self.clock.now();
+        for (id, bits) in self.faults.take_due_alarms(now) {
+            if let Some(s) = self.servo_mut(id) {
+                s.raise_alarm(bits);
+            }
+        }
+        let dt_s = dt.as_secs_f64();
+        let hook = &mut self.hook;
+        for s in &mut self.servos {
+            s.tick(dt_s, hook.as_mut());
+        }
+    }
+
+    /// Handle one decoded packet and return the replies in wire order.
+    pub fn handle(&mut self, decoded: &Decoded) -> Vec<Reply> {
+        let dt = self.clock.on_request();
+        self.tick(dt);
+        let raw: Vec<(u8, Vec<u8>)> = match decoded {
+            Decoded::BadCrc { id } => {
+                self.stats.bad_crc += 1;
+                match self.servo(*id) {
+                    Some(s) if *id != BROADCAST_ID && s.status_return_level() >= 2 => {
+                        vec![(
+                            *id,
+                            encode_status(*id, s.error_byte(Some(StatusError::Crc)), &[]),
+                        )]
+                    }
+                    _ => Vec::new(),
+                }
+            }
+            Decoded::Packet(p) => {
+                self.stats.packets += 1;
+                self.dispatch(p)
+            }
+        };
+        let now = self.clock.now();
+        let mut out = Vec::with_capacity(raw.len());
+        for (id, mut bytes) in raw {
+            if self.faults.is_silent(id, now) {
+                self.stats.withheld += 1;
+                continue;
+            }
+            let return_delay = self.servo(id).map_or(Duration::ZERO, |s| {
+                Duration::from_secs_f64(s.return_delay_s())
+            });
+            let delay = match self.faults.fate(id) {
+                ReplyFate::Drop => {
+                    self.stats.withheld += 1;
+                    continue;
+                }
+                ReplyFate::Corrupt => {
+                    if let Some(last) = bytes.last_mut() {
+                        *last ^= 0xA5;
+                    }
+                    return_delay
+                }
+                ReplyFate::Delay(d) => return_delay + d,
+                ReplyFate::Send => return_delay,
+            };
+            self.stats.replies += 1;
+            out.push(Reply { id, bytes, delay });
+        }
+        out
+    }
+
+    /// Status for a unicast instruction answered by servo `id` (respecting Status Return
+    /// Level: `min_level` is the level from which this instruction is answered).
+    fn status(
+        &self,
+        id: u8,
+        min_level: u8,
+        result: Result<Vec<u8>, StatusError>,
+    ) -> Vec<(u8, Vec<u8>)> {
+        let Some(s) = self.servo(id) else {
+            return Vec::new();
+        };
+        if s.status_return_level() < min_level {
+            return Vec::new();
+        }
+        let bytes = match result {
+            Ok(params) => encode_status(id, s.error_byte(None), &params),
+            Err(e) => encode_status(id, s.error_byte(Some(e)), &[]),
+        };
+        vec![(id, bytes)]
+    }
+
+    fn dispatch(&mut self, p: &InstructionPacket) -> Vec<(u8, Vec<u8>)> {
+        let unicast = p.id != BROADCAST_ID;
+        if unicast && self.servo(p.id).is_none() {
+            return Vec::new();
+        }
+        let Some(instruction) = Instruction::from_code(p.instruction) else {
+            return if unicast {
+                self.status(p.id, 2, Err(StatusError::Instruction))
+            } else {
+                Vec::new()
+            };
+        };
+        let params = p.params.as_slice();
+        match instruction {
+            Instruction::Ping => {
+                let ids: Vec<u8> = if unicast {
+                    vec![p.id]
+                } else {
+                    let mut ids: Vec<u8> = self.servos.iter().map(Servo::id).collect();
+                    ids.sort_unstable();
+                    ids
+                };
+                ids.into_iter()
+                    .filter_map(|id| {
+                        let s = self.servo(id)?;
+                        let [lo, hi] = s.model().model_number().to_le_bytes();
+                        let fw = s.register(6, 1) as u8;
+                        Some((id, encode_status(id, s.error_byte(None), &[lo, hi, fw])))
+                    })
+                    .collect()
+            }
+            Instruction::Read => {
+                if !unicast {
+                    return Vec::new();
+                }
+                let result = match params {
+                    [a0, a1, l0, l1] => {
+                        self.servo(p.id).map_or(Err(StatusError::ResultFail), |s| {
+                            s.read(
+                                u16::from_le_bytes([*a0, *a1]),
+                                u16::from_le_bytes([*l0, *l1]),
+                            )
+                        })
+                    }
+                    _ => Err(StatusError::DataLength),
+                };
+                self.status(p.id, 1, result)
+            }
+            Instruction::Write | Instruction::RegWrite => {
+                let reg = instruction == Instruction::RegWrite;
+                let targets = self.targets(p.id);
+                let mut result = Ok(Vec::new());
+                for id in targets {
+                    let r = match params {
+                        [a0, a1, data @ ..] if !data.is_empty() => {
+                            let a = u16::from_le_bytes([*a0, *a1]);
+                            self.servo_mut(id)
+                                .map_or(Err(StatusError::ResultFail), |s| {
+                                    if reg {
+                                        s.reg_write(a, data)
+                                    } else {
+                                        s.write(a, data)
+                                    }
+                                })
+                        }
+                        _ => Err(StatusError::DataLength),
+                    };
+                    result = r.map(|()| Vec::new());
+                }
+                if unicast {
+                    self.status(p.id, 2, result)
+                } else {
+                    Vec::new()
+                }
+            }
+            Instruction::Action => {
+                let mut result = Ok(Vec::new());
+                for id in self.targets(p.id) {
+                    if let Some(s) = self.servo_mut(id) {
+                        let r = s.action();
+                        if unicast {
+                            result = r.map(|()| Vec::new());
+                        }
+                    }
+                }
+                if unicast {
+                    self.status(p.id, 2, result)
+                } else {
+                    Vec::new()
+                }
+            }
+            Instruction::FactoryReset => {
+                if !unicast {
+                    return Vec::new();
+                }
+                let mode = params.first().copied().unwrap_or(0xFF);
+                // The reply goes out before the reset takes effect.
+                let check = if params.len() == 1 {
+                    Ok(Vec::new())
+                } else {
+                    Err(StatusError::DataLength)
+                };
+                let reply = self.status(p.id, 2, check.clone());
+                if check.is_ok() {
+                    if let Some(s) = self.servo_mut(p.id) {
+                        let _ = s.factory_reset(mode);
+                    }
+                }
+                reply
+            }
+            Instruction::Reboot => {
+                let reply = if unicast {
+                    self.status(p.id, 2, Ok(Vec::new()))
+                } else {
+                    Vec::new()
+                };
+                for id in self.targets(p.id) {
+                    if let Some(s) = self.servo_mut(id) {
+                        s.reboot();
+                    }
+                }
+                reply
+            }
+            Instruction::SyncRead => self.sync_read(p.id, params),
+            Instruction::SyncWrite => {
+                self.sync_write(p.id, params);
+                Vec::new()
+            }
+            Instruction::BulkRead => self.bulk_read(p.id, params),
+            Instruction::BulkWrite => {
+                self.bulk_write(p.id, params);
+                Vec::new()
+            }
+            Instruction::Status => Vec::new(),
+        }
+    }
+
+    fn targets(&self, id: u8) -> Vec<u8> {
+        if id == BROADCAST_ID {
+            self.servos.iter().map(Servo::id).collect()
+        } else {
+            vec![id]
+        }
+    }
+
+    fn sync_read(&self, id: u8, params: &[u8]) -> Vec<(u8, Vec<u8>)> {
+        let [a0, a1, l0, l1, ids @ ..] = params else {
+            return Vec::new();
+        };
+        if id != BROADCAST_ID {
+            return Vec::new();
+        }
+        let (a, l) = (
+            u16::from_le_bytes([*a0, *a1]),
+            u16::from_le_bytes([*l0, *l1]),
+        );
+        ids.iter()
+            .flat_map(|&sid| self.status(sid, 1, self.read_of(sid, a, l)))
+            .collect()
+    }
+
+    fn read_of(&self, id: u8, a: u16, l: u16) -> Result<Vec<u8>, StatusError> {
+        self.servo(id)
+            .map_or(Err(StatusError::ResultFail), |s| s.read(a, l))
+    }
+
+    fn sync_write(&mut self, id: u8, params: &[u8]) {
+        let [a0, a1, l0, l1, rest @ ..] = params else {
+            return;
+        };
+        if id != BROADCAST_ID {
+            return;
+        }
+        let (a, l) = (
+            u16::from_le_bytes([*a0, *a1]),
+            usize::from(u16::from_le_bytes([*l0, *l1])),
+        );
+        if l == 0 || rest.len() % (l + 1) != 0 {
+            return;
+        }
+        for chunk in rest.chunks_exact(l + 1) {
+            if let Some(s) = self.servo_mut(chunk[0]) {
+                // Sync write has no reply; a rejected value is simply not applied.
+                let _ = s.write(a, &chunk[1..]);
+            }
+        }
+    }
+
+    fn bulk_read(&self, id: u8, params: &[u8]) -> Vec<(u8, Vec<u8>)> {
+        if id != BROADCAST_ID || !params.chunks_exact(5).remainder().is_empty() {
+            return Vec::new();
+        }
+        params
+            .chunks_exact(5)
+            .flat_map(|c| {
+                let a = u16::from_le_bytes([c[1], c[2]]);
+                let l = u16::from_le_bytes([c[3], c[4]]);
+                self.status(c[0], 1, self.read_of(c[0], a, l))
+            })
+            .collect()
+    }
+
+    fn bulk_write(&mut self, id: u8, params: &[u8]) {
+        if id != BROADCAST_ID {
+            return;
+        }
+        let mut rest = params;
+        while let [sid, a0, a1, l0, l1, tail @ ..] = rest {
+            let l = usize::from(u16::from_le_bytes([*l0, *l1]));
+            if tail.len() < l {
+                return;
+            }
+            let a = u16::from_le_bytes([*a0, *a1]);
+            if let Some(s) = self.servo_mut(*sid) {
+                let _ = s.write(a, &tail[..l]);
+            }
+            rest = &tail[l..];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::control_table::addr;
+    use super::super::packet::{decode_status, encode_instruction, Decoder};
+    use super::*;
+
+    fn bus() -> ServoBus {
+        ServoBus::new(
+            &[(ServoModel::Xm430W350, 1), (ServoModel::Xm430W350, 2)],
+            3,
+            ClockMode::PerRequest(Duration::from_millis(10)),
+        )
+    }
+
+    fn send(bus: &mut ServoBus, bytes: &[u8]) -> Vec<super::super::packet::StatusPacket> {
+        let mut d = Decoder::new();
+        d.push(bytes);
+        let p = d.next_packet().unwrap();
+        bus.handle(&p)
+            .iter()
+            .map(|r| decode_status(&r.bytes).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn ping_unicast_and_broadcast() {
+        let mut b = bus();
+        let r = send(&mut b, &encode_instruction(2, Instruction::Ping, &[]));
+        assert_eq!(r.len(), 1);
+        assert_eq!(r[0].id, 2);
+        assert_eq!(r[0].params, vec![0xFC, 0x03, 45]);
+        let r = send(
+            &mut b,
+            &encode_instruction(BROADCAST_ID, Instruction::Ping, &[]),
+        );
+        assert_eq!(r.iter().map(|s| s.id).collect::<Vec<_>>(), vec![1, 2]);
+        assert!(send(&mut b, &encode_instruction(9, Instruction::Ping, &[])).is_empty());
+    }
+
+    #[test]
+    fn sync_write_then_sync_read() {
+        let mut b = bus();
+        send(
+            &mut b,
+            &encode_instruction(
+                BROADCAST_ID,
+                Instruction::SyncWrite,
+                &[64, 0, 1, 0, 1, 1, 2, 1],
+            ),
+        );
+        assert!(b.servo(1).unwrap().torque_on() && b.servo(2).unwrap().torque_on());
+        let mut params = vec![116, 0, 4, 0];
+        params.push(1);
+        params.extend(2100i32.to_le_bytes());
+        params.push(2);
+        params.extend(2000i32.to_le_bytes());
+        send(
+            &mut b,
+            &encode_instruction(BROADCAST_ID, Instruction::SyncWrite, &params),
+        );
+        for _ in 0..10 {
+            b.advance(Duration::from_millis(100));
+        }
+        let r = send(
+            &mut b,
+            &encode_instruction(BROADCAST_ID, Instruction::SyncRead, &[132, 0, 4, 0, 2, 1]),
+        );
+        assert_eq!(r.iter().map(|s| s.id).collect::<Vec<_>>(), vec![2, 1]);
+        assert_eq!(
+            i32::from_le_bytes(r[0].params[..4].try_into().unwrap()),
+            2000
+        );
+        assert_eq!(
+            i32::from_le_bytes(r[1].params[..4].try_into().unwrap()),
+            2100
+        );
+    }
+
+    #[test]
+    fn status_errors_and_alert() {
+        let mut b = bus();
+        let r = send(
+            &mut b,
+            &encode_instruction(1, Instruction::Write, &[132, 0, 0, 0, 0, 0]),
+        );
+        assert_eq!(r[0].error, StatusError::Access as u8);
+        let r = send(&mut b, &encode_instruction(1, Instruction::Read, &[132, 0]));
+        assert_eq!(r[0].error, StatusError::DataLength as u8);
+        let r = send(&mut b, &super::super::packet::encode(1, 0x77, &[]));
+        assert_eq!(r[0].error, StatusError::Instruction as u8);
+        b.inject(Fault::Alarm {
+            id: 1,
+            at: Duration::ZERO,
+            bits: 0x04,
+        });
+        let r = send(&mut b, &encode_instruction(1, Instruction::Ping, &[]));
+        assert_eq!(r[0].error, 0x80);
+        let r = send(
+            &mut b,
+            &encode_instruction(1, Instruction::Read, &[70, 0, 1, 0]),
+        );
+        assert_eq!(r[0].params, vec![0x04]);
+    }
+
+    #[test]
+    fn reg_write_action_and_bulk() {
+        let mut b = bus();
+        send(
+            &mut b,
+            &encode_instruction(1, Instruction::RegWrite, &[65, 0, 1]),
+        );
+        assert_eq!(b.servo(1).unwrap().register(addr::LED, 1), 0);
+        send(
+            &mut b,
+            &encode_instruction(BROADCAST_ID, Instruction::Action, &[]),
+        );
+        assert_eq!(b.servo(1).unwrap().register(addr::LED, 1), 1);
+        send(
+            &mut b,
+            &encode_instruction(BROADCAST_ID, Instruction::BulkWrite, &[2, 65, 0, 1, 0, 1]),
+        );
+        assert_eq!(b.servo(2).unwrap().register(addr::LED, 1), 1);
+        let r = send(
+            &mut b,
+            &encode_instruction(
+                BROADCAST_ID,
+                Instruction::BulkRead,
+                &[1, 0, 0, 2, 0, 2, 65, 0, 1, 0],
+            ),
+        );
+        assert_eq!(r[0].params, vec![0xFC, 0x03]);
+        assert_eq!(r[1].params, vec![1]);
+    }
+
+    #[test]
+    fn faults_drop_and_corrupt() {
+        let mut b = bus();
+        b.inject(Fault::DropReplies {
+            id: Some(1),
+            count: 1,
+        });
+        assert!(send(&mut b, &encode_instruction(1, Instruction::Ping, &[])).is_empty());
+        b.inject(Fault::CorruptReplies { id: None, count: 1 });
+        let mut d = Decoder::new();
+        d.push(&encode_instruction(2, Instruction::Ping, &[]));
+        let replies = b.handle(&d.next_packet().unwrap());
+        assert_eq!(replies.len(), 1);
+        assert!(decode_status(&replies[0].bytes).is_none());
+        b.inject(Fault::Silent {
+            id: 2,
+            from: Duration::ZERO,
+        });
+        assert!(send(&mut b, &encode_instruction(2, Instruction::Ping, &[])).is_empty());
+        assert_eq!(b.stats().withheld, 2);
+    }
+}

@@ -1,0 +1,331 @@
+//! Serving the emulated bus on a pseudo-terminal: the driver opens the pty's slave side (through
+//! a symlink at a chosen path, like `/dev/ttyUSB0`) and exchanges the same bytes a real bus
+//! carries; a thread on the master side answers until stopped.
+
+use std::fs::File;
+use std::io::{ErrorKind, Read, Write};
+use std::os::fd::{AsFd, OwnedFd};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use nix::fcntl::{fcntl, FcntlArg, OFlag};
+use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
+use nix::sys::termios::{cfmakeraw, tcgetattr, tcsetattr, SetArg};
+
+use super::bus::ServoBus;
+use super::clock::ClockMode;
+use super::control_table::ServoModel;
+use super::faults::Fault;
+use super::packet::Decoder;
+use super::servo::PresentHook;
+use crate::MockError;
+
+/// How to build and serve an emulated bus.
+#[derive(Debug, Clone)]
+pub struct EmulatorConfig {
+    /// Servos on the bus, `(model, id)`.
+    pub servos: Vec<(ServoModel, u8)>,
+    /// Baud Rate register value the servos start with (3 = 1 Mbps).
+    pub baud_code: u8,
+    /// How emulator time advances.
+    pub clock: ClockMode,
+    /// Return Delay Time register value the servos start with (units of 2 µs; the X-series
+    /// factory value is 250 = 500 µs).
+    pub return_delay_code: u8,
+    /// Whether the serving thread really waits the return delay before each reply.
+    pub honour_return_delay: bool,
+    /// Where to put a symlink to the pty (`None`: no symlink; use the pty path).
+    pub link: Option<PathBuf>,
+}
+
+impl EmulatorConfig {
+    /// Servos of one model with the given ids, at 1 Mbps, Return Delay 0, simulated time
+    /// advancing 5 ms per request, no symlink: the setup tests want.
+    pub fn for_tests(model: ServoModel, ids: &[u8]) -> Self {
+        Self {
+            servos: ids.iter().map(|&id| (model, id)).collect(),
+            baud_code: 3,
+            clock: ClockMode::PerRequest(Duration::from_millis(5)),
+            return_delay_code: 0,
+            honour_return_delay: false,
+            link: None,
+        }
+    }
+}
+
+/// Baud rate in bit/s of a Baud Rate register value, `None` for unknown codes.
+pub fn baud_of_code(code: u8) -> Option<u32> {
+    Some(match code {
+        0 => 9_600,
+        1 => 57_600,
+        2 => 115_200,
+        3 => 1_000_000,
+        4 => 2_000_000,
+        5 => 3_000_000,
+        6 => 4_000_000,
+        7 => 4_500_000,
+        _ => return None,
+    })
+}
+
+/// Baud Rate register value of a baud rate, `None` if X-series servos cannot run at it.
+pub fn code_of_baud(baud: u32) -> Option<u8> {
+    (0..=7).find(|&c| baud_of_code(c) == Some(baud))
+}
+
+/// A running emulator. Dropping it stops the thread and removes the symlink.
+pub struct ServoEmulator {
+    bus: Arc<Mutex<ServoBus>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+    pty_path: PathBuf,
+    link: Option<PathBuf>,
+    // Held open so the master never sees a hang-up while no client is connected.
+    _slave: OwnedFd,
+}
+
+impl std::fmt::Debug for ServoEmulator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ServoEmulator")
+            .field("pty_path", &self.pty_path)
+            .field("link", &self.link)
+            .finish_non_exhaustive()
+    }
+}
+
+fn pty_err(what: &'static str) -> impl FnOnce(nix::Error) -> MockError {
+    move |e| MockError::Pty {
+        what,
+        source: e.into(),
+    }
+}
+
+impl ServoEmulator {
+    /// Create the pty (and symlink), and start answering on a thread.
+    pub fn start(config: EmulatorConfig) -> Result<Self, MockError> {
+        let mut ids: Vec<u8> = config.servos.iter().map(|s| s.1).collect();
+        ids.sort_unstable();
+        if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
+            return Err(MockError::Config {
+                field: "servos".into(),
+                reason: format!("id {} twice", w[0]),
+            });
+        }
+        if let Some(&id) = ids.iter().find(|&&id| id > 252) {
+            return Err(MockError::Config {
+                field: "servos".into(),
+                reason: format!("id {id} is above 252"),
+            });
+        }
+        if baud_of_code(config.baud_code).is_none() {
+            return Err(MockError::Config {
+                field: "baud_code".into(),
+                reason: format!(
+                    "{} is not a Baud Rate register value (0..=7)",
+                    config.baud_code
+                ),
+            });
+        }
+        let mut bus = ServoBus::new(&config.servos, config.baud_code, config.clock);
+        for &(_, id) in &config.servos {
+            if let Some(s) = bus.servo_mut(id) {
+                s.set_register(9, 1, i64::from(config.return_delay_code));
+            }
+        }
+        let pty = nix::pty::openpty(None, None).map_err(pty_err("openpty"))?;
+        let mut tio = tcgetattr(pty.slave.as_fd()).map_err(pty_err("tcgetattr"))?;
+        cfmakeraw(&mut tio);
+        tcsetattr(pty.slave.as_fd(), SetArg::TCSANOW, &tio).map_err(pty_err("tcsetattr"))?;
+        let pty_path = nix::unistd::ttyname(pty.slave.as_fd()).map_err(pty_err("ttyname"))?;
+        let flags = fcntl(&pty.master, FcntlArg::F_GETFL).map_err(pty_err("fcntl"))?;
+        fcntl(
+            &pty.master,
+            FcntlArg::F_SETFL(OFlag::from_bits_retain(flags) | OFlag::O_NONBLOCK),
+        )
+        .map_err(pty_err("fcntl"))?;
+        if let Some(link) = &config.link {
+            make_link(link, &pty_path)?;
+        }
+        let bus = Arc::new(Mutex::new(bus));
+        let stop = Arc::new(AtomicBool::new(false));
+        let master = File::from(pty.master);
+        let thread = {
+            let (bus, stop) = (Arc::clone(&bus), Arc::clone(&stop));
+            let honour = config.honour_return_delay;
+            std::thread::Builder::new()
+                .name("servo-emulator".into())
+                .spawn(move || serve(master, bus, stop, honour))
+                .map_err(|e| MockError::Pty {
+                    what: "spawn",
+                    source: e,
+                })?
+        };
+        Ok(Self {
+            bus,
+            stop,
+            thread: Some(thread),
+            pty_path,
+            link: config.link,
+            _slave: pty.slave,
+        })
+    }
+
+    /// Path of the pty slave device (e.g. `/dev/pts/7`).
+    pub fn pty_path(&self) -> &Path {
+        &self.pty_path
+    }
+
+    /// The path a driver should open: the symlink if one was made, else the pty.
+    pub fn port(&self) -> &Path {
+        self.link.as_deref().unwrap_or(&self.pty_path)
+    }
+
+    /// Lock the bus to inspect or change servos (keep the lock short: the server waits).
+    pub fn bus(&self) -> MutexGuard<'_, ServoBus> {
+        match self.bus.lock() {
+            Ok(g) => g,
+            Err(poisoned) => poisoned.into_inner(),
+        }
+    }
+
+    /// Inject a fault.
+    pub fn inject(&self, fault: Fault) {
+        self.bus().inject(fault);
+    }
+
+    /// Install a present-position hook (see [`PresentHook`]).
+    pub fn set_present_hook(&self, hook: Option<PresentHook>) {
+        self.bus().set_present_hook(hook);
+    }
+
+    /// Force servo `id`'s present position (counts); `None` returns it to the motion model.
+    /// Returns false if there is no such servo.
+    pub fn set_present_override(&self, id: u8, counts: Option<i32>) -> bool {
+        self.bus()
+            .servo_mut(id)
+            .map(|s| s.set_present_override(counts))
+            .is_some()
+    }
+
+    /// Raise alarm bits on servo `id` now. Returns false if there is no such servo.
+    pub fn raise_alarm(&self, id: u8, bits: u8) -> bool {
+        self.bus()
+            .servo_mut(id)
+            .map(|s| s.raise_alarm(bits))
+            .is_some()
+    }
+
+    /// Stop serving and remove the symlink.
+    pub fn stop(mut self) {
+        self.shutdown();
+    }
+
+    fn shutdown(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        if let Some(link) = &self.link {
+            if std::fs::symlink_metadata(link).is_ok_and(|m| m.file_type().is_symlink()) {
+                let _ = std::fs::remove_file(link);
+            }
+        }
+    }
+}
+
+impl Drop for ServoEmulator {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+fn make_link(link: &Path, target: &Path) -> Result<(), MockError> {
+    match std::fs::symlink_metadata(link) {
+        Ok(m) if m.file_type().is_symlink() => {
+            std::fs::remove_file(link).map_err(|e| MockError::Link {
+                path: link.to_path_buf(),
+                source: e,
+            })?;
+        }
+        Ok(_) => {
+            return Err(MockError::Link {
+                path: link.to_path_buf(),
+                source: std::io::Error::new(
+                    ErrorKind::AlreadyExists,
+                    "exists and is not a symlink; not replacing it",
+                ),
+            })
+        }
+        Err(_) => {}
+    }
+    std::os::unix::fs::symlink(target, link).map_err(|e| MockError::Link {
+        path: link.to_path_buf(),
+        source: e,
+    })
+}
+
+fn lock(bus: &Mutex<ServoBus>) -> MutexGuard<'_, ServoBus> {
+    match bus.lock() {
+        Ok(g) => g,
+        Err(poisoned) => poisoned.into_inner(),
+    }
+}
+
+fn serve(mut master: File, bus: Arc<Mutex<ServoBus>>, stop: Arc<AtomicBool>, honour_delay: bool) {
+    let mut decoder = Decoder::new();
+    let mut buf = [0u8; 4096];
+    while !stop.load(Ordering::SeqCst) {
+        let readable = {
+            let mut fds = [PollFd::new(master.as_fd(), PollFlags::POLLIN)];
+            match poll(&mut fds, PollTimeout::from(20u8)) {
+                Ok(n) if n > 0 => fds[0]
+                    .revents()
+                    .is_some_and(|r| r.contains(PollFlags::POLLIN)),
+                _ => false,
+            }
+        };
+        if !readable {
+            lock(&bus).catch_up();
+            continue;
+        }
+        let n = match master.read(&mut buf) {
+            Ok(n) => n,
+            Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => {
+                continue
+            }
+            Err(e) => {
+                tracing::debug!("servo emulator: read from pty master failed: {e}");
+                std::thread::sleep(Duration::from_millis(5));
+                continue;
+            }
+        };
+        decoder.push(&buf[..n]);
+        while let Some(packet) = decoder.next_packet() {
+            let replies = lock(&bus).handle(&packet);
+            for r in replies {
+                if honour_delay || r.delay > Duration::from_millis(1) {
+                    std::thread::sleep(r.delay);
+                }
+                write_all(&mut master, &r.bytes);
+            }
+        }
+    }
+}
+
+/// Write with a bounded wait: if nobody reads the bus, replies are lost as on a real line.
+fn write_all(master: &mut File, mut bytes: &[u8]) {
+    let deadline = Instant::now() + Duration::from_millis(100);
+    while !bytes.is_empty() && Instant::now() < deadline {
+        match master.write(bytes) {
+            Ok(n) => bytes = &bytes[n..],
+            Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => {
+                let mut fds = [PollFd::new(master.as_fd(), PollFlags::POLLOUT)];
+                let _ = poll(&mut fds, PollTimeout::from(5u8));
+            }
+            Err(_) => return,
+        }
+    }
+}

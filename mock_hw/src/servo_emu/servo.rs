@@ -1,0 +1,417 @@
+//! One emulated X-series servo: its control table, register access rules, motion toward the
+//! goal at the profile velocity, and hardware alarms.
+//!
+//! Positions are in servo counts (4096 per turn), velocities in the table's unit of
+//! 0.229 rev/min, time in seconds of the emulator's clock.
+
+use super::control_table::{
+    addr, decode_value, register_covering, Access, ControlTable, ServoModel, EEPROM_END, TABLE_SIZE,
+};
+use super::packet::{StatusError, ALERT_BIT};
+
+/// Counts per revolution of every X-series servo.
+pub const COUNTS_PER_TURN: f64 = 4096.0;
+/// Velocity unit of the control table (rev/min per unit).
+pub const VELOCITY_UNIT_RPM: f64 = 0.229;
+
+/// Hardware Error Status bits.
+#[allow(missing_docs)]
+pub mod hardware_error {
+    pub const INPUT_VOLTAGE: u8 = 0x01;
+    pub const OVERHEATING: u8 = 0x04;
+    pub const MOTOR_ENCODER: u8 = 0x08;
+    pub const ELECTRICAL_SHOCK: u8 = 0x10;
+    pub const OVERLOAD: u8 = 0x20;
+}
+
+/// A function from (servo id, ideal position in counts) to the present position the encoder
+/// reports, e.g. to tie the servos to a simulated arm with backlash or load.
+pub type PresentHook = Box<dyn FnMut(u8, f64) -> f64 + Send>;
+
+/// One emulated servo.
+#[derive(Debug, Clone)]
+pub struct Servo {
+    model: ServoModel,
+    table: ControlTable,
+    /// Ideal shaft position (counts), what the motion model reached.
+    position: f64,
+    /// Present position override (counts) that wins over the motion model.
+    present_override: Option<i32>,
+    registered: Option<(u16, Vec<u8>)>,
+    elapsed_s: f64,
+}
+
+impl Servo {
+    /// A servo at factory defaults with the given id, Baud Rate register value and start
+    /// position (counts).
+    pub fn new(model: ServoModel, id: u8, baud_code: u8, start_counts: i32) -> Self {
+        let mut table = ControlTable::factory(model, id, baud_code);
+        table.set(addr::PRESENT_POSITION, 4, i64::from(start_counts));
+        table.set(addr::GOAL_POSITION, 4, i64::from(start_counts));
+        Self {
+            model,
+            table,
+            position: f64::from(start_counts),
+            present_override: None,
+            registered: None,
+            elapsed_s: 0.0,
+        }
+    }
+
+    /// The servo's model.
+    pub fn model(&self) -> ServoModel {
+        self.model
+    }
+
+    /// The present ID register value.
+    pub fn id(&self) -> u8 {
+        self.table.get(addr::ID, 1) as u8
+    }
+
+    /// The Baud Rate register value (0 = 9600 … 3 = 1 Mbps … 7 = 4.5 Mbps).
+    pub fn baud_code(&self) -> u8 {
+        self.table.get(addr::BAUD_RATE, 1) as u8
+    }
+
+    /// The Status Return Level register (0 ping only, 1 ping + read, 2 all).
+    pub fn status_return_level(&self) -> u8 {
+        self.table.get(addr::STATUS_RETURN_LEVEL, 1) as u8
+    }
+
+    /// The Return Delay Time in seconds (register × 2 µs).
+    pub fn return_delay_s(&self) -> f64 {
+        self.table.get(addr::RETURN_DELAY_TIME, 1) as f64 * 2e-6
+    }
+
+    /// Hardware Error Status register.
+    pub fn hardware_error(&self) -> u8 {
+        self.table.get(addr::HARDWARE_ERROR_STATUS, 1) as u8
+    }
+
+    /// The status error byte for a reply with optional error number.
+    pub fn error_byte(&self, error: Option<StatusError>) -> u8 {
+        let alert = if self.hardware_error() != 0 {
+            ALERT_BIT
+        } else {
+            0
+        };
+        error.map_or(0, |e| e as u8) | alert
+    }
+
+    /// Whether torque is on.
+    pub fn torque_on(&self) -> bool {
+        self.table.get(addr::TORQUE_ENABLE, 1) == 1
+    }
+
+    /// Goal Position register (counts).
+    pub fn goal(&self) -> i32 {
+        self.table.get(addr::GOAL_POSITION, 4) as i32
+    }
+
+    /// Present Position register (counts), as last computed.
+    pub fn present(&self) -> i32 {
+        self.table.get(addr::PRESENT_POSITION, 4) as i32
+    }
+
+    /// Read any register value (little-endian, sign-extended for 2 and 4 bytes).
+    pub fn register(&self, address: u16, size: u8) -> i64 {
+        self.table.get(address, size)
+    }
+
+    /// Set a register directly, bypassing access rules (a test's back door).
+    pub fn set_register(&mut self, address: u16, size: u8, value: i64) {
+        self.table.set(address, size, value);
+    }
+
+    /// Force the present position (counts), or `None` to return to the motion model.
+    pub fn set_present_override(&mut self, counts: Option<i32>) {
+        self.present_override = counts;
+        if let Some(c) = counts {
+            self.table.set(addr::PRESENT_POSITION, 4, i64::from(c));
+        }
+    }
+
+    /// Raise hardware alarms (bits of Hardware Error Status). Alarms listed in the Shutdown
+    /// register turn torque off, as on the real servo.
+    pub fn raise_alarm(&mut self, bits: u8) {
+        let hes = self.hardware_error() | bits;
+        self.table
+            .set(addr::HARDWARE_ERROR_STATUS, 1, i64::from(hes));
+        if bits & hardware_error::OVERHEATING != 0 {
+            let limit = self.table.get(addr::TEMPERATURE_LIMIT, 1);
+            self.table.set(addr::PRESENT_TEMPERATURE, 1, limit + 2);
+        }
+        if bits & hardware_error::OVERLOAD != 0 {
+            self.table.set(addr::PRESENT_LOAD, 2, 1000);
+        }
+        let shutdown = self.table.get(addr::SHUTDOWN, 1) as u8;
+        if hes & shutdown != 0 {
+            self.table.set(addr::TORQUE_ENABLE, 1, 0);
+        }
+    }
+
+    /// Reboot: clear alarms, reset RAM, keep EEPROM and the shaft where it is.
+    pub fn reboot(&mut self) {
+        self.table.set(addr::HARDWARE_ERROR_STATUS, 1, 0);
+        self.table.set(addr::PRESENT_TEMPERATURE, 1, 35);
+        self.table.reset_ram();
+        self.registered = None;
+    }
+
+    /// Factory reset: `0xFF` everything, `0x01` all but ID, `0x02` all but ID and baud.
+    pub fn factory_reset(&mut self, mode: u8) -> Result<(), StatusError> {
+        let (id, baud) = match mode {
+            0xFF => (1, 1),
+            0x01 => (self.id(), 1),
+            0x02 => (self.id(), self.baud_code()),
+            _ => return Err(StatusError::DataRange),
+        };
+        let present = self.present();
+        *self = Self::new(self.model, id, baud, present);
+        Ok(())
+    }
+
+    /// Read `len` bytes from `address` (status-level checks are the bus's job).
+    pub fn read(&self, address: u16, len: u16) -> Result<Vec<u8>, StatusError> {
+        if len == 0 {
+            return Err(StatusError::DataLength);
+        }
+        self.table
+            .bytes(address, len)
+            .map(<[u8]>::to_vec)
+            .ok_or(StatusError::Access)
+    }
+
+    /// Check a write of `data` at `address` against the access, range and limit rules,
+    /// without applying it.
+    pub fn check_write(&self, address: u16, data: &[u8]) -> Result<(), StatusError> {
+        let len = u16::try_from(data.len()).map_err(|_| StatusError::DataLength)?;
+        if len == 0 {
+            return Err(StatusError::DataLength);
+        }
+        let end = usize::from(address) + data.len();
+        if end > TABLE_SIZE {
+            return Err(StatusError::Access);
+        }
+        let mut a = address;
+        while usize::from(a) < end {
+            let Some(reg) = register_covering(a) else {
+                return Err(StatusError::Access);
+            };
+            let reg_end = usize::from(reg.address) + usize::from(reg.size);
+            if reg.address < address || reg_end > end {
+                return Err(StatusError::DataLength);
+            }
+            if reg.access == Access::Read {
+                return Err(StatusError::Access);
+            }
+            if reg.address < EEPROM_END && self.torque_on() {
+                return Err(StatusError::Access);
+            }
+            let off = usize::from(reg.address - address);
+            let value = decode_value(&data[off..off + usize::from(reg.size)]);
+            if value < reg.min || value > reg.max {
+                return Err(StatusError::DataRange);
+            }
+            if reg.address == addr::OPERATING_MODE && ![0, 1, 3, 4, 5, 16].contains(&value) {
+                return Err(StatusError::DataRange);
+            }
+            if reg.address == addr::GOAL_POSITION && self.position_mode() {
+                let max = self.table.get(addr::MAX_POSITION_LIMIT, 4);
+                let min = self.table.get(addr::MIN_POSITION_LIMIT, 4);
+                if value < min || value > max {
+                    return Err(StatusError::DataLimit);
+                }
+            }
+            if reg.address == addr::TORQUE_ENABLE && value == 1 && self.shutdown_active() {
+                return Err(StatusError::ResultFail);
+            }
+            a = reg.address + u16::from(reg.size);
+        }
+        Ok(())
+    }
+
+    /// Validate and apply a write.
+    pub fn write(&mut self, address: u16, data: &[u8]) -> Result<(), StatusError> {
+        self.check_write(address, data)?;
+        let was_on = self.torque_on();
+        if let Some(b) = self.table.bytes_mut(address, data.len() as u16) {
+            b.copy_from_slice(data);
+        }
+        if !was_on && self.torque_on() {
+            // Enabling torque makes the servo hold where it is.
+            let p = self.present();
+            self.table.set(addr::GOAL_POSITION, 4, i64::from(p));
+        }
+        Ok(())
+    }
+
+    /// Register a write for a later Action.
+    pub fn reg_write(&mut self, address: u16, data: &[u8]) -> Result<(), StatusError> {
+        self.check_write(address, data)?;
+        self.registered = Some((address, data.to_vec()));
+        self.table.set(addr::REGISTERED_INSTRUCTION, 1, 1);
+        Ok(())
+    }
+
+    /// Execute the registered write.
+    pub fn action(&mut self) -> Result<(), StatusError> {
+        let Some((a, data)) = self.registered.take() else {
+            return Err(StatusError::Instruction);
+        };
+        self.table.set(addr::REGISTERED_INSTRUCTION, 1, 0);
+        self.write(a, &data)
+    }
+
+    fn position_mode(&self) -> bool {
+        self.table.get(addr::OPERATING_MODE, 1) == 3
+    }
+
+    fn shutdown_active(&self) -> bool {
+        self.hardware_error() & (self.table.get(addr::SHUTDOWN, 1) as u8) != 0
+    }
+
+    /// Speed toward the goal (counts/s) from Profile Velocity (0 = the Velocity Limit).
+    fn speed_counts_s(&self) -> f64 {
+        let mut v = self.table.get(addr::PROFILE_VELOCITY, 4);
+        if v <= 0 {
+            v = self.table.get(addr::VELOCITY_LIMIT, 4);
+        }
+        if v <= 0 {
+            v = 1023;
+        }
+        v as f64 * VELOCITY_UNIT_RPM / 60.0 * COUNTS_PER_TURN
+    }
+
+    /// Advance the servo by `dt_s` seconds of emulator time and refresh the present registers.
+    pub fn tick(&mut self, dt_s: f64, hook: Option<&mut PresentHook>) {
+        self.elapsed_s += dt_s.max(0.0);
+        let tick_ms = ((self.elapsed_s * 1000.0) as i64) % 32768;
+        self.table.set(addr::REALTIME_TICK, 2, tick_ms);
+        let goal = f64::from(self.goal());
+        let mut velocity_units = 0i64;
+        if self.torque_on() && !self.shutdown_active() {
+            let step = self.speed_counts_s() * dt_s.max(0.0);
+            let diff = goal - self.position;
+            if diff.abs() <= step {
+                self.position = goal;
+            } else {
+                self.position += step.copysign(diff);
+                let v = self.speed_counts_s() * 60.0 / COUNTS_PER_TURN / VELOCITY_UNIT_RPM;
+                velocity_units = (v.round() as i64) * diff.signum() as i64;
+            }
+        }
+        let present = match (self.present_override, hook) {
+            (Some(c), _) => f64::from(c),
+            (None, Some(h)) => {
+                let p = h(self.id(), self.position);
+                if p.is_finite() {
+                    p
+                } else {
+                    self.position
+                }
+            }
+            (None, None) => self.position,
+        };
+        self.table
+            .set(addr::PRESENT_POSITION, 4, present.round() as i64);
+        let threshold = self.table.get(addr::MOVING_THRESHOLD, 4) as f64;
+        // Moving is about the profile (the motor still driving), not about the encoder.
+        let moving = velocity_units != 0 || (goal - self.position).abs() > threshold;
+        self.table
+            .set(addr::MOVING, 1, i64::from(moving && self.torque_on()));
+        let in_position = (goal - present).abs() <= threshold;
+        let status = i64::from(in_position) | if moving { 0x02 } else { 0 };
+        self.table.set(addr::MOVING_STATUS, 1, status);
+        self.table.set(addr::PRESENT_VELOCITY, 4, velocity_units);
+        self.table.set(136, 4, velocity_units);
+        self.table.set(140, 4, self.position.round() as i64);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn servo() -> Servo {
+        let mut s = Servo::new(ServoModel::Xm430W350, 1, 3, 2048);
+        s.tick(0.0, None);
+        s
+    }
+
+    #[test]
+    fn moves_at_profile_velocity() {
+        let mut s = servo();
+        s.write(addr::PROFILE_VELOCITY, &100u32.to_le_bytes())
+            .unwrap();
+        s.write(addr::TORQUE_ENABLE, &[1]).unwrap();
+        s.write(addr::GOAL_POSITION, &3048u32.to_le_bytes())
+            .unwrap();
+        // 100 units = 22.9 rpm = 1563.3 counts/s.
+        s.tick(0.5, None);
+        let expected = 2048.0 + 100.0 * 0.229 / 60.0 * 4096.0 * 0.5;
+        assert!(
+            (f64::from(s.present()) - expected).abs() <= 1.0,
+            "{}",
+            s.present()
+        );
+        assert_eq!(s.register(addr::MOVING, 1), 1);
+        s.tick(1.0, None);
+        assert_eq!(s.present(), 3048);
+        assert_eq!(s.register(addr::MOVING, 1), 0);
+    }
+
+    #[test]
+    fn access_rules() {
+        let mut s = servo();
+        assert_eq!(
+            s.write(addr::PRESENT_POSITION, &[0, 0, 0, 0]),
+            Err(StatusError::Access)
+        );
+        assert_eq!(
+            s.write(addr::GOAL_POSITION, &[0, 0]),
+            Err(StatusError::DataLength)
+        );
+        assert_eq!(
+            s.write(addr::OPERATING_MODE, &[2]),
+            Err(StatusError::DataRange)
+        );
+        assert_eq!(
+            s.write(addr::GOAL_POSITION, &5000u32.to_le_bytes()),
+            Err(StatusError::DataLimit)
+        );
+        s.write(addr::TORQUE_ENABLE, &[1]).unwrap();
+        assert_eq!(
+            s.write(addr::RETURN_DELAY_TIME, &[0]),
+            Err(StatusError::Access)
+        );
+        assert_eq!(s.read(140, 10), Err(StatusError::Access));
+    }
+
+    #[test]
+    fn overload_alarm_turns_torque_off_until_reboot() {
+        let mut s = servo();
+        s.write(addr::TORQUE_ENABLE, &[1]).unwrap();
+        s.raise_alarm(hardware_error::OVERLOAD);
+        assert!(!s.torque_on());
+        assert_eq!(s.error_byte(None), ALERT_BIT);
+        assert_eq!(
+            s.write(addr::TORQUE_ENABLE, &[1]),
+            Err(StatusError::ResultFail)
+        );
+        s.reboot();
+        assert_eq!(s.hardware_error(), 0);
+        s.write(addr::TORQUE_ENABLE, &[1]).unwrap();
+    }
+
+    #[test]
+    fn hook_shapes_present_position() {
+        let mut s = servo();
+        let mut hook: PresentHook = Box::new(|_, p| p + 5.0);
+        s.tick(0.01, Some(&mut hook));
+        assert_eq!(s.present(), 2053);
+        s.set_present_override(Some(100));
+        s.tick(0.01, Some(&mut hook));
+        assert_eq!(s.present(), 100);
+    }
+}
