@@ -1,0 +1,284 @@
+//! Configuration of a Dynamixel arm: the bus, and per joint the servo, its direction, zero and
+//! limits. Angles are radians in the kinematic chain's convention; servo positions are counts.
+
+use std::f64::consts::TAU;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use super::link::LinkOptions;
+use super::model::Model;
+use crate::DriverError;
+
+/// Whether joint angle grows with servo counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// Joint angle increases with counts.
+    Forward,
+    /// Joint angle decreases with counts.
+    Reverse,
+}
+
+impl Direction {
+    /// +1 or −1.
+    pub fn sign(self) -> f64 {
+        match self {
+            Self::Forward => 1.0,
+            Self::Reverse => -1.0,
+        }
+    }
+}
+
+/// One joint and its servo.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointConfig {
+    /// Joint name, for messages.
+    pub name: String,
+    /// Servo id on the bus (0..=252).
+    pub id: u8,
+    /// Expected servo model (checked on connect).
+    pub model: Model,
+    /// Direction of the joint relative to the servo.
+    pub direction: Direction,
+    /// Servo position (counts) at which the joint angle is zero (2048 = servo centre).
+    pub zero_counts: i32,
+    /// Lowest allowed joint angle (rad).
+    pub min: f64,
+    /// Highest allowed joint angle (rad).
+    pub max: f64,
+    /// Write the servo's own Min/Max Position Limit (registers 52/48, EEPROM) from `min`/`max`
+    /// on connect, so the servo refuses goals outside them even if the host misbehaves.
+    pub write_position_limits: bool,
+    /// Whether turning torque off on shutdown is safe (the joint does not fall under gravity).
+    pub torque_off_on_shutdown: bool,
+}
+
+impl JointConfig {
+    /// A joint with centre zero, forward direction, ±π/2 limits, servo limits untouched and
+    /// torque kept on at shutdown.
+    pub fn new(name: &str, id: u8, model: Model) -> Self {
+        Self {
+            name: name.to_string(),
+            id,
+            model,
+            direction: Direction::Forward,
+            zero_counts: 2048,
+            min: -std::f64::consts::FRAC_PI_2,
+            max: std::f64::consts::FRAC_PI_2,
+            write_position_limits: false,
+            torque_off_on_shutdown: false,
+        }
+    }
+
+    /// Radians per count.
+    pub fn rad_per_count(&self) -> f64 {
+        TAU / f64::from(self.model.counts_per_turn())
+    }
+
+    /// Joint angle (rad) of a servo position (counts).
+    pub fn rad_from_counts(&self, counts: i32) -> f64 {
+        self.direction.sign() * f64::from(counts - self.zero_counts) * self.rad_per_count()
+    }
+
+    /// Servo position (counts, rounded) of a joint angle (rad). The caller checks limits.
+    pub fn counts_from_rad(&self, rad: f64) -> i32 {
+        let c = f64::from(self.zero_counts) + self.direction.sign() * rad / self.rad_per_count();
+        c.round().clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
+    }
+
+    /// Servo (min, max) position limits in counts for this joint's limits.
+    pub fn limit_counts(&self) -> (i32, i32) {
+        let a = self.counts_from_rad(self.min);
+        let b = self.counts_from_rad(self.max);
+        (a.min(b), a.max(b))
+    }
+}
+
+/// A whole arm on one bus.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmConfig {
+    /// Serial port, e.g. `/dev/ttyUSB0` or `/dev/serial/by-id/usb-FTDI_…`.
+    pub port: PathBuf,
+    /// Baud rate (bit/s); servos ship at 57600, 1 000 000 is recommended.
+    pub baud: u32,
+    /// Joints in chain order.
+    pub joints: Vec<JointConfig>,
+    /// Profile velocity of every servo (rad/s at the servo shaft).
+    pub profile_velocity: f64,
+    /// Profile acceleration of every servo (rad/s²; 0 = the servo's maximum).
+    pub profile_acceleration: f64,
+    /// A move has arrived when every joint is within this of its goal (rad) and not moving.
+    pub tolerance: f64,
+    /// Reply timeout and retries.
+    pub link: LinkOptions,
+    /// Wait between state reads while a move runs.
+    pub poll_interval: Duration,
+}
+
+/// Profile Velocity register unit (rad/s): 0.229 rev/min.
+pub const PROFILE_VELOCITY_UNIT: f64 = 0.229 * TAU / 60.0;
+/// Profile Acceleration register unit (rad/s²): 214.577 rev/min².
+pub const PROFILE_ACCELERATION_UNIT: f64 = 214.577 * TAU / 3600.0;
+
+impl ArmConfig {
+    /// A config with the given joints and defaults: 1 Mbps, 1 rad/s, 5 rad/s², tolerance
+    /// 2 counts (≈ 3 mrad), 34 ms reply timeout, 2 retries, 5 ms poll.
+    pub fn new(port: impl Into<PathBuf>, joints: Vec<JointConfig>) -> Self {
+        Self {
+            port: port.into(),
+            baud: 1_000_000,
+            joints,
+            profile_velocity: 1.0,
+            profile_acceleration: 5.0,
+            tolerance: 2.0 * TAU / 4096.0,
+            link: LinkOptions::default(),
+            poll_interval: Duration::from_millis(5),
+        }
+    }
+
+    /// Profile Velocity register value (at least 1: 0 would mean "unlimited").
+    pub fn profile_velocity_units(&self) -> u32 {
+        ((self.profile_velocity / PROFILE_VELOCITY_UNIT).round() as u32).max(1)
+    }
+
+    /// Profile Acceleration register value (0 = unlimited).
+    pub fn profile_acceleration_units(&self) -> u32 {
+        (self.profile_acceleration / PROFILE_ACCELERATION_UNIT).round() as u32
+    }
+
+    /// Check the configuration; the error names the field.
+    pub fn validate(&self) -> Result<(), DriverError> {
+        let bad = |field: String, reason: String| Err(DriverError::Config { field, reason });
+        if self.joints.is_empty() {
+            return bad("joints".into(), "no joints".into());
+        }
+        for (what, v) in [
+            ("profile_velocity", self.profile_velocity),
+            ("profile_acceleration", self.profile_acceleration),
+            ("tolerance", self.tolerance),
+        ] {
+            if !v.is_finite() {
+                return Err(DriverError::NotFinite {
+                    what: what.into(),
+                    value: v,
+                });
+            }
+        }
+        if self.profile_velocity <= 0.0 || self.profile_velocity > 1023.0 * PROFILE_VELOCITY_UNIT {
+            return bad(
+                "profile_velocity".into(),
+                format!("{} rad/s is not in (0, 24.5]", self.profile_velocity),
+            );
+        }
+        if self.profile_acceleration < 0.0
+            || self.profile_acceleration > 32767.0 * PROFILE_ACCELERATION_UNIT
+        {
+            return bad(
+                "profile_acceleration".into(),
+                format!("{} rad/s^2 is out of range", self.profile_acceleration),
+            );
+        }
+        if self.tolerance <= 0.0 {
+            return bad(
+                "tolerance".into(),
+                format!("{} rad must be positive", self.tolerance),
+            );
+        }
+        let mut seen = std::collections::HashSet::new();
+        for (i, j) in self.joints.iter().enumerate() {
+            let f = |name: &str| format!("joints[{i}] ({}).{name}", j.name);
+            if j.id > 252 {
+                return bad(f("id"), format!("{} is above 252", j.id));
+            }
+            if !seen.insert(j.id) {
+                return bad(f("id"), format!("servo id {} is used by two joints", j.id));
+            }
+            for (what, v) in [("min", j.min), ("max", j.max)] {
+                if !v.is_finite() {
+                    return Err(DriverError::NotFinite {
+                        what: f(what),
+                        value: v,
+                    });
+                }
+            }
+            if j.min >= j.max {
+                return bad(
+                    f("min"),
+                    format!("min {} rad is not below max {} rad", j.min, j.max),
+                );
+            }
+            let (lo, hi) = j.limit_counts();
+            if lo < 0 || hi > 4095 {
+                return bad(
+                    f("min/max"),
+                    format!(
+                        "limits map to servo counts [{lo}, {hi}], outside 0..=4095 of position mode; \
+                         check zero_counts {} and the limits",
+                        j.zero_counts
+                    ),
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn reverse_joint_maps_limits() {
+        let mut j = JointConfig::new("j", 1, Model::Xm430W350);
+        j.direction = Direction::Reverse;
+        j.zero_counts = 1000;
+        assert_eq!(j.counts_from_rad(0.0), 1000);
+        assert!((j.rad_from_counts(1000 - 1024) - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        j.min = -0.5;
+        j.max = 1.0;
+        let (lo, hi) = j.limit_counts();
+        assert!(lo < 1000 && hi > 1000 && lo == j.counts_from_rad(1.0));
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let mut c = ArmConfig::new(
+            "/dev/null",
+            vec![
+                JointConfig::new("a", 1, Model::Xl330M288),
+                JointConfig::new("b", 1, Model::Xl330M288),
+            ],
+        );
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("joints[1] (b).id"), "{e}");
+        c.joints[1].id = 2;
+        c.validate().unwrap();
+        c.joints[0].max = f64::NAN;
+        assert!(matches!(c.validate(), Err(DriverError::NotFinite { .. })));
+        c.joints[0].max = 4.0;
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("outside 0..=4095"));
+    }
+
+    #[test]
+    fn profile_units() {
+        let mut c = ArmConfig::new("/dev/null", vec![]);
+        c.profile_velocity = 1.0;
+        assert_eq!(c.profile_velocity_units(), 42); // 1 rad/s / 0.02398 rad/s
+        c.profile_acceleration = 0.0;
+        assert_eq!(c.profile_acceleration_units(), 0);
+    }
+
+    proptest! {
+        #[test]
+        fn counts_rad_round_trip(counts in 0i32..4096, zero in 0i32..4096, rev in any::<bool>()) {
+            let mut j = JointConfig::new("j", 1, Model::Xm540W270);
+            j.zero_counts = zero;
+            j.direction = if rev { Direction::Reverse } else { Direction::Forward };
+            prop_assert_eq!(j.counts_from_rad(j.rad_from_counts(counts)), counts);
+        }
+    }
+}
