@@ -18,6 +18,10 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     // Each command lives in its own file under `cmd/`; add one variant per command here.
+    /// Talk to Dynamixel servos: scan, ping, read, write, torque, reboot.
+    Servo(cmd::servo::ServoArgs),
+    /// Serve emulated Dynamixel servos on a pty until Ctrl-C.
+    MockServo(cmd::mock_servo::MockServoArgs),
 }
 
 fn init_logging(verbose: u8) {
@@ -38,7 +42,10 @@ fn init_logging(verbose: u8) {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     init_logging(cli.verbose);
-    let result: anyhow::Result<()> = match cli.command {};
+    let result: anyhow::Result<()> = match cli.command {
+        Command::Servo(args) => cmd::servo::run(args),
+        Command::MockServo(args) => cmd::mock_servo::run(args),
+    };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

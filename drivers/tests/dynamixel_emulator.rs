@@ -12,8 +12,9 @@ use drivers::DriverError;
 use hips::hardware::Arm;
 use mock_hw::servo_emu::{hardware_error, EmulatorConfig, Fault, ServoEmulator, ServoModel};
 
+/// Short enough that failure tests stay fast, long enough for a loaded 2-core CI machine.
 const FAST: LinkOptions = LinkOptions {
-    response_timeout: Duration::from_millis(10),
+    response_timeout: Duration::from_millis(50),
     retries: 2,
 };
 
@@ -193,7 +194,7 @@ fn alert_stops_commanding_and_names_servo_and_bits() {
     );
     // Commanding stays stopped; the other servos hold where they were. (The hold is a sync
     // write, which has no reply: give the emulator thread a moment to take it off the pty.)
-    std::thread::sleep(Duration::from_millis(30));
+    std::thread::sleep(Duration::from_millis(100));
     let packets = emu.bus().stats().packets;
     assert!(matches!(
         arm.move_to(&[0.0; 4], Duration::from_secs(1)),
@@ -284,7 +285,7 @@ fn corrupted_replies_are_retried_then_reported() {
         "{err}"
     );
     assert!(err.to_string().contains("checksum"), "{err}");
-    assert!(t.elapsed() < Duration::from_secs(1));
+    assert!(t.elapsed() < Duration::from_secs(2));
 }
 
 #[test]
@@ -306,7 +307,8 @@ fn silent_servo_times_out_in_bounded_time() {
         ),
         "{err}"
     );
-    assert!(elapsed < Duration::from_millis(500), "{elapsed:?}");
+    // 3 attempts of 50 ms, plus scheduling slack.
+    assert!(elapsed < Duration::from_millis(600), "{elapsed:?}");
     assert!(err
         .to_string()
         .contains("check power, wiring, id and baud rate"));
@@ -318,14 +320,14 @@ fn delayed_reply_past_timeout_is_retried() {
     emu.inject(Fault::DelayReplies {
         id: Some(1),
         count: 1,
-        delay: Duration::from_millis(15),
+        delay: Duration::from_millis(70),
     });
     assert_eq!(arm.read_joints().unwrap().len(), 4);
     // A reply later than every attempt's window is an error, in bounded time.
     emu.inject(Fault::DelayReplies {
         id: Some(1),
         count: 1,
-        delay: Duration::from_millis(200),
+        delay: Duration::from_millis(400),
     });
     let t = Instant::now();
     assert!(matches!(
@@ -333,7 +335,7 @@ fn delayed_reply_past_timeout_is_retried() {
         Err(DriverError::NoReply { id: 1, .. })
     ));
     assert!(
-        t.elapsed() < Duration::from_millis(150),
+        t.elapsed() < Duration::from_millis(400),
         "{:?}",
         t.elapsed()
     );

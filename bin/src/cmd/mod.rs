@@ -1,1 +1,5 @@
 //! One module per subcommand.
+
+pub mod ids;
+pub mod mock_servo;
+pub mod servo;

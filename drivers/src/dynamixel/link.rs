@@ -175,32 +175,36 @@ impl ServoLink {
         }
     }
 
-    /// Read one status packet expected from `id` with `params` parameters.
+    /// Read one status packet expected from `id` with `params` parameters. Replies from other
+    /// ids (late answers to an earlier instruction) are skipped until the deadline.
     fn read_one(&mut self, id: u8, what: &str, params: usize) -> Result<Reply<Vec<u8>>, Failure> {
         let deadline =
             Instant::now() + self.wire_time(status_len(params)) + self.options.response_timeout;
-        let result = self
-            .bus
-            .read_status_response_deadline(deadline)
-            .map(|s| Reply {
-                id: s.packet_id(),
-                alert: s.alert(),
-                data: s.parameters().to_vec(),
-            });
-        let reply = result.map_err(|e| self.read_failure(id, what, e))?;
-        if reply.id != id {
-            return Err(Failure::Garbled(format!(
-                "reply from id {} where {id} was expected",
-                reply.id
-            )));
+        loop {
+            let result = self
+                .bus
+                .read_status_response_deadline(deadline)
+                .map(|s| Reply {
+                    id: s.packet_id(),
+                    alert: s.alert(),
+                    data: s.parameters().to_vec(),
+                });
+            let reply = result.map_err(|e| self.read_failure(id, what, e))?;
+            if reply.id != id {
+                tracing::debug!(
+                    "{what}: skipped a late reply from servo {} while waiting for {id}",
+                    reply.id
+                );
+                continue;
+            }
+            if reply.data.len() != params {
+                return Err(Failure::Garbled(format!(
+                    "{} parameter bytes where {params} were expected",
+                    reply.data.len()
+                )));
+            }
+            return Ok(reply);
         }
-        if reply.data.len() != params {
-            return Err(Failure::Garbled(format!(
-                "{} parameter bytes where {params} were expected",
-                reply.data.len()
-            )));
-        }
-        Ok(reply)
     }
 
     /// Run `attempt` up to `1 + retries` times.

@@ -1,0 +1,89 @@
+//! `hips mock-servo`: serve emulated X-series servos on a pty, so `hips servo …` and the arm
+//! driver can be tried without hardware.
+
+use std::path::PathBuf;
+
+use anyhow::{anyhow, Context};
+use clap::Args;
+use mock_hw::servo_emu::{code_of_baud, ClockMode, EmulatorConfig, ServoEmulator, ServoModel};
+
+use super::ids::parse_ids;
+
+/// Serve emulated Dynamixel X-series servos on a pseudo-terminal until Ctrl-C.
+#[derive(Debug, Args)]
+pub struct MockServoArgs {
+    /// Symlink to create for the emulated port, e.g. /tmp/ttyDXL (an existing symlink is replaced).
+    #[arg(long)]
+    pub link: PathBuf,
+    /// Servo ids, e.g. 1,2,3,4 or 1-6.
+    #[arg(long, default_value = "1,2,3,4")]
+    pub ids: String,
+    /// Servo model: xl330-m288, xl430-w250, xm430-w350, xm540-w270, xh430-w350.
+    #[arg(long, default_value = "xm430-w350")]
+    pub model: String,
+    /// Baud rate the servos are set to (bit/s): 9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000, 4500000.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub baud: u32,
+    /// Return Delay Time of every servo (µs, even, 0..=508; the factory value is 500).
+    #[arg(long, default_value_t = 0)]
+    pub return_delay_us: u32,
+}
+
+/// Run the command.
+pub fn run(args: MockServoArgs) -> anyhow::Result<()> {
+    let ids = parse_ids(&args.ids)?;
+    let model = ServoModel::from_name(&args.model).ok_or_else(|| {
+        let names: Vec<&str> = ServoModel::ALL.iter().map(|m| m.name()).collect();
+        anyhow!(
+            "unknown servo model {:?}; known: {}",
+            args.model,
+            names.join(", ")
+        )
+    })?;
+    let baud_code = code_of_baud(args.baud).ok_or_else(|| {
+        anyhow!(
+            "X-series servos cannot run at {} bit/s (try 57600 or 1000000)",
+            args.baud
+        )
+    })?;
+    if args.return_delay_us > 508 {
+        anyhow::bail!("--return-delay-us {} is above 508", args.return_delay_us);
+    }
+    let config = EmulatorConfig {
+        servos: ids.iter().map(|&id| (model, id)).collect(),
+        baud_code,
+        clock: ClockMode::RealTime,
+        return_delay_code: (args.return_delay_us / 2) as u8,
+        honour_return_delay: true,
+        link: Some(args.link.clone()),
+    };
+    let emu = ServoEmulator::start(config).context("starting the servo emulator")?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    ctrlc::set_handler(move || {
+        let _ = tx.send(());
+    })
+    .context("installing the Ctrl-C handler")?;
+    let id_list: Vec<String> = ids.iter().map(u8::to_string).collect();
+    println!(
+        "serving {} x {} (ids {}) at {} bit/s on {} -> {}; Ctrl-C to stop",
+        ids.len(),
+        model.name(),
+        id_list.join(","),
+        args.baud,
+        args.link.display(),
+        emu.pty_path().display()
+    );
+    println!(
+        "try: hips servo scan --port {} --baud {}",
+        args.link.display(),
+        args.baud
+    );
+    rx.recv().context("waiting for Ctrl-C")?;
+    let stats = emu.bus().stats();
+    emu.stop();
+    println!(
+        "stopped: {} packets, {} replies, {} with bad CRC",
+        stats.packets, stats.replies, stats.bad_crc
+    );
+    Ok(())
+}
