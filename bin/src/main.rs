@@ -27,6 +27,10 @@ enum Command {
     Detect(cmd::detect::DetectArgs),
     /// Run the paper's simulation study on simulated hardware (Table 2, Figs. 5 and 9).
     SimStudy(cmd::sim_study::Args),
+    /// Talk to Dynamixel servos: scan, ping, read, write, torque, reboot.
+    Servo(cmd::servo::ServoArgs),
+    /// Serve emulated Dynamixel servos on a pty until Ctrl-C.
+    MockServo(cmd::mock_servo::MockServoArgs),
 }
 
 fn init_logging(verbose: u8) {
@@ -51,6 +55,8 @@ fn main() -> std::process::ExitCode {
         Command::Model(args) => cmd::model::run(args),
         Command::Detect(a) => cmd::detect::run(a),
         Command::SimStudy(args) => cmd::sim_study::run(args),
+        Command::Servo(args) => cmd::servo::run(args),
+        Command::MockServo(args) => cmd::mock_servo::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -1,5 +1,7 @@
 //! The one error type of the `mock_hw` crate.
 
+use std::path::PathBuf;
+
 use thiserror::Error;
 
 /// Everything that can go wrong in the simulated hardware (including injected faults, which are
@@ -84,4 +86,28 @@ pub enum MockError {
     /// An error from the HIPS core (camera model, kinematics).
     #[error(transparent)]
     Hips(#[from] hips::HipsError),
+    /// Creating or configuring the pseudo-terminal of the servo emulator failed.
+    #[error("servo emulator pty: {what} failed: {source}")]
+    Pty {
+        /// The step that failed (`openpty`, `tcsetattr`, …).
+        what: &'static str,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// The symlink to the emulator's pty could not be made.
+    #[error("servo emulator link {}: {source}", path.display())]
+    Link {
+        /// Where the symlink was to go.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// An emulator configuration value that cannot be used.
+    #[error("servo emulator config: {field}: {reason}")]
+    EmulatorConfig {
+        /// The offending field.
+        field: String,
+        /// What is wrong with it.
+        reason: String,
+    },
 }

@@ -10,6 +10,7 @@ pub mod sim_camera;
 pub mod study;
 #[cfg(test)]
 mod testutil;
+pub mod servo_emu;
 
 pub use clock::SimClock;
 pub use error::MockError;

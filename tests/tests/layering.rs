@@ -1,8 +1,9 @@
 //! The workspace's layering rules (`docs/architecture.md`), checked over `cargo metadata`.
 //!
 //! `hips` is the core and depends on no hardware crate and no other workspace crate; `vision`,
-//! `drivers` and `mock_hw` depend on `hips` and on none of each other; only `bin` and the
-//! integration tests depend on everything.
+//! `drivers` and `mock_hw` depend on `hips` and on none of each other (the tests of `drivers`
+//! and `vision` may dev-depend on `mock_hw`, to run against simulated hardware); only `bin` and
+//! the integration tests depend on everything.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::process::Command;
@@ -75,10 +76,16 @@ fn edge_crates_depend_on_the_core_only() {
         let (normal, dev) = &deps[edge];
         assert!(normal.contains("hips"), "{edge} must depend on hips");
         for other in WORKSPACE.iter().filter(|w| **w != "hips") {
-            assert!(
-                !normal.contains(*other) && !dev.contains(*other),
-                "{edge} must not depend on {other}"
-            );
+            assert!(!normal.contains(*other), "{edge} must not depend on {other}");
+            // The one sideways edge allowed: tests and benches of an edge crate may run it
+            // against the simulated hardware (the driver against the servo emulator).
+            if *other != "mock_hw" {
+                assert!(!dev.contains(*other), "{edge} must not dev-depend on {other}");
+            }
+        }
+        // …but the simulation never depends on what it checks, not even in its tests.
+        if edge == "mock_hw" {
+            assert!(!dev.contains("drivers") && !dev.contains("vision"));
         }
     }
 }

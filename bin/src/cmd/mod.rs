@@ -2,3 +2,7 @@
 pub mod model;
 pub mod detect;
 pub mod sim_study;
+
+pub mod ids;
+pub mod mock_servo;
+pub mod servo;
