@@ -66,4 +66,63 @@ pub enum VisionError {
         /// The C function that failed.
         call: &'static str,
     },
+    /// A camera model could not project or unproject for the stereo search.
+    #[error("{which} camera model: {source}")]
+    Camera {
+        /// `left` or `right`.
+        which: &'static str,
+        /// The model's error.
+        #[source]
+        source: hips::HipsError,
+    },
+    /// The correlation patch around the left pixel leaves the left image.
+    #[error("left pixel ({}, {}): the {}-px half patch leaves the image", left_px[0], left_px[1], half_px)]
+    PatchOutside {
+        /// Left pixel (px).
+        left_px: [f64; 2],
+        /// Patch half side (px).
+        half_px: u32,
+    },
+    /// The left patch is too flat to correlate.
+    #[error("left pixel ({}, {}): no texture (patch std {std:.2} < {min} grey levels)", left_px[0], left_px[1])]
+    NoTexture {
+        /// Left pixel (px).
+        left_px: [f64; 2],
+        /// Standard deviation of the patch (grey levels).
+        std: f64,
+        /// Threshold.
+        min: f64,
+    },
+    /// No point of the depth range projects inside the right image with a whole patch.
+    #[error("left pixel ({}, {}): its epipolar curve for depths {near}..{far} misses the right image", left_px[0], left_px[1])]
+    NoEpipolarCurve {
+        /// Left pixel (px).
+        left_px: [f64; 2],
+        /// Nearest depth searched (world units).
+        near: f64,
+        /// Farthest depth searched (world units).
+        far: f64,
+    },
+    /// The best correlation is too low.
+    #[error("left pixel ({}, {}): weak match (NCC {score:.3} < {min})", left_px[0], left_px[1])]
+    WeakMatch {
+        /// Left pixel (px).
+        left_px: [f64; 2],
+        /// Best NCC.
+        score: f64,
+        /// Threshold.
+        min: f64,
+    },
+    /// Another, distant position along the curve correlates nearly as well (repeated texture).
+    #[error("left pixel ({}, {}): repeated match (NCC {best:.3} vs {second:.3} elsewhere on the curve; need a gap of {min_gap})", left_px[0], left_px[1])]
+    RepeatedMatch {
+        /// Left pixel (px).
+        left_px: [f64; 2],
+        /// Best NCC.
+        best: f64,
+        /// Second peak's NCC.
+        second: f64,
+        /// Required gap.
+        min_gap: f64,
+    },
 }

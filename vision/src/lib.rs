@@ -7,5 +7,6 @@ pub mod apriltag;
 pub mod blob;
 pub mod draw;
 pub mod error;
+pub mod stereo;
 
 pub use error::VisionError;
