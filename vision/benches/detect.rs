@@ -101,6 +101,28 @@ fn bench(c: &mut Criterion) {
         g.bench_function(format!("apriltag_tracker_{w}x{h}"), |b| {
             b.iter(|| black_box(t.find(black_box(&img), None).unwrap()))
         });
+        for (name, cfg) in [
+            (
+                "dec2",
+                AprilTagConfig {
+                    decimation: 2.0,
+                    ..AprilTagConfig::default()
+                },
+            ),
+            (
+                "sigma0.8",
+                AprilTagConfig {
+                    sigma_px: 0.8,
+                    ..AprilTagConfig::default()
+                },
+            ),
+        ] {
+            let mut t2 = AprilTagTracker::new(cfg).unwrap();
+            assert!(t2.find(&img, None).unwrap().is_some());
+            g.bench_function(format!("apriltag_tracker_{name}_{w}x{h}"), |b| {
+                b.iter(|| black_box(t2.find(black_box(&img), None).unwrap()))
+            });
+        }
         let mut cdet = CDetector::new(&img);
         assert_eq!(cdet.detect(), 1);
         g.bench_function(format!("apriltag_c_library_{w}x{h}"), |b| {

@@ -189,7 +189,11 @@ impl Drop for LibDetector {
 /// Finds AprilTags with the C library; follows one id for [`FiducialTracker`].
 ///
 /// Output pixels are in the project's convention (the library's +0.5 is removed). The search
-/// always covers the whole image (the library is fast enough; `predicted_px` is not used).
+/// always covers the whole image (`predicted_px` is not used). Corners come in the library's
+/// order: bottom-left, bottom-right, top-right, top-left of the upright tag bitmap
+/// (counter-clockwise when viewed with y up; checked in `tests/apriltag.rs`). On noisy images
+/// set `sigma_px` ≈ 0.8: the library's local threshold otherwise turns noise into many small
+/// clusters, which costs time.
 pub struct AprilTagTracker {
     config: AprilTagConfig,
     lib: LibDetector,
