@@ -1,5 +1,7 @@
 //! The one error type of the `drivers` crate.
 
+use std::path::PathBuf;
+
 use thiserror::Error;
 
 /// Everything that can go wrong in a hardware driver. Modules add their variants here.
@@ -10,6 +12,160 @@ pub enum DriverError {
     Io {
         /// Device path, e.g. `/dev/ttyUSB0` or `/dev/video0`.
         device: String,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+
+    // ---- cameras (drivers/src/camera/) ----
+    /// A V4L2 operation on a camera failed; `hint` says what the user can do about it.
+    #[error("camera {device}: {what}: {source}. {hint}")]
+    CameraIo {
+        /// Device path, e.g. `/dev/video0` or `/dev/v4l/by-id/usb-…-video-index0`.
+        device: String,
+        /// The operation that failed, e.g. `start streaming`.
+        what: String,
+        /// The underlying OS error.
+        source: std::io::Error,
+        /// What to do about it (may be empty when nothing useful is known).
+        hint: String,
+    },
+    /// The camera does not offer a control this configuration needs.
+    #[error("camera {device} has no `{control}` control (V4L2 id {id:#010x}). {hint}")]
+    CameraControlMissing {
+        /// Device path.
+        device: String,
+        /// V4L2 control name, e.g. `exposure_absolute`.
+        control: String,
+        /// V4L2 control id.
+        id: u32,
+        /// What to do about it.
+        hint: String,
+    },
+    /// A control value is outside the range the camera reports for it.
+    #[error("camera {device}: `{control}` = {value} is outside the device's range {min}..={max} (device units)")]
+    CameraControlRange {
+        /// Device path.
+        device: String,
+        /// V4L2 control name.
+        control: String,
+        /// The requested value, in the device's units.
+        value: i64,
+        /// Smallest accepted value.
+        min: i64,
+        /// Largest accepted value.
+        max: i64,
+    },
+    /// The camera would not take the requested pixel format, size or frame rate.
+    #[error("camera {device}: {what}. {hint}")]
+    CameraFormat {
+        /// Device path.
+        device: String,
+        /// What was asked and what the device gave instead.
+        what: String,
+        /// What to do about it.
+        hint: String,
+    },
+    /// A camera setting given by the user is unusable (NaN, zero, out of range).
+    #[error("camera setting `{setting}`: {what}")]
+    CameraSetting {
+        /// The setting, e.g. `exposure` or `size`.
+        setting: String,
+        /// Why it is refused.
+        what: String,
+    },
+    /// A frame buffer could not be decoded into a grayscale image (truncated, corrupt, wrong size).
+    #[error("camera {device}: frame {sequence}: {what}")]
+    FrameDecode {
+        /// Device path (or replay file).
+        device: String,
+        /// The frame's sequence number.
+        sequence: u64,
+        /// What is wrong with the buffer.
+        what: String,
+    },
+    /// No frame arrived from a camera within the frame timeout.
+    #[error("camera {device} stalled: no frame for {waited_ms:.0} ms. {hint}")]
+    CameraStalled {
+        /// Device path.
+        device: String,
+        /// How long was waited (ms).
+        waited_ms: f64,
+        /// What to do about it.
+        hint: String,
+    },
+    /// A camera disappeared (ENODEV: unplugged, or the USB port reset). A stereo pair reopens it.
+    #[error("camera {device} disconnected: {what}")]
+    CameraDisconnected {
+        /// Device path.
+        device: String,
+        /// What was being done when it disappeared.
+        what: String,
+    },
+    /// A camera disappeared and could not be reopened within the allowed attempts.
+    #[error("camera {device} was unplugged and could not be reopened after {attempts} attempts (last error: {last_error}). {hint}")]
+    CameraUnplugged {
+        /// Device path.
+        device: String,
+        /// Reopen attempts made.
+        attempts: u32,
+        /// The error of the last attempt.
+        last_error: String,
+        /// What to do about it.
+        hint: String,
+    },
+    /// Both cameras deliver frames, but none pair within the allowed skew.
+    #[error("cameras {left} and {right}: no frame pair within {max_skew_ms:.1} ms skew in {window_ms:.0} ms (closest skew seen: {best_skew}). {hint}")]
+    NoStereoPair {
+        /// Left device path.
+        left: String,
+        /// Right device path.
+        right: String,
+        /// The allowed skew (ms).
+        max_skew_ms: f64,
+        /// How long pairing was tried, on the cameras' clock (ms).
+        window_ms: f64,
+        /// The smallest skew seen, formatted with its unit, or `none` when no two frames were compared.
+        best_skew: String,
+        /// What to do about it.
+        hint: String,
+    },
+    /// A line of a replay index (`index.jsonl`) is malformed or names a bad file.
+    #[error("{}:{line}: {what}", file.display())]
+    ReplayIndex {
+        /// The index file.
+        file: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        what: String,
+    },
+    /// An image named by a replay index line is missing or unreadable.
+    #[error("{} (named on {}:{line}): {what}", image.display(), index.display())]
+    ReplayImage {
+        /// The image file.
+        image: PathBuf,
+        /// The index file naming it.
+        index: PathBuf,
+        /// 1-based line number in the index.
+        line: usize,
+        /// What is wrong.
+        what: String,
+    },
+    /// A replay camera was asked for more pairs than were recorded.
+    #[error("replay {}: all {pairs} recorded pairs have been captured", dir.display())]
+    ReplayExhausted {
+        /// The replay folder.
+        dir: PathBuf,
+        /// Number of pairs in it.
+        pairs: usize,
+    },
+    /// Writing a recording failed.
+    #[error("recording to {}: {what}: {source}", path.display())]
+    Record {
+        /// The file being written.
+        path: PathBuf,
+        /// What was being done.
+        what: String,
         /// The underlying error.
         source: std::io::Error,
     },

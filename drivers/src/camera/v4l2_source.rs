@@ -1,0 +1,534 @@
+//! One V4L2 camera as a [`FrameSource`]: opened by path, configured, streaming memory-mapped
+//! buffers from its own capture thread into a [`FrameRing`].
+//!
+//! Timestamps: V4L2 buffers flagged `TIMESTAMP_MONOTONIC` (every UVC camera) carry the kernel's
+//! CLOCK_MONOTONIC time of the start of frame (`TSTAMP_SRC_SOE`) or end of frame (EOF). The
+//! earliest possible start of exposure is taken as SOE − 1 frame interval (the exposure is at
+//! most one interval) or EOF − 2 intervals (plus the readout). For a camera without monotonic
+//! timestamps the host's dequeue time is used, with exposure start = dequeue − 3 intervals.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use v4l::buffer::{Flags, Type};
+use v4l::io::mmap::Stream;
+use v4l::io::traits::CaptureStream;
+use v4l::video::capture::Parameters;
+use v4l::video::Capture;
+use v4l::{Device, Format, FourCC};
+
+use super::controls::{set_gain, set_manual_exposure};
+use super::ring::{FrameRing, PopError, RingEnd};
+use super::{
+    hint_for_os_error, monotonic_now, CameraConfig, FrameSource, PixelFormat, RawImage, SourceFrame,
+};
+use crate::DriverError;
+
+/// Frames kept for the consumer; older ones are overwritten (at 30 fps: 0.27 s).
+const RING_FRAMES: usize = 8;
+/// How often the capture thread checks whether it should stop.
+const POLL_SLICE_MS: i32 = 200;
+/// Longest wait for the first frame after starting the stream.
+const STARTUP_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// What the device actually gave after configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NegotiatedMode {
+    /// Pixel format.
+    pub format: PixelFormat,
+    /// Width (px).
+    pub width: u32,
+    /// Height (px).
+    pub height: u32,
+    /// Bytes per row of uncompressed formats (0 for MJPEG).
+    pub stride: u32,
+    /// Time per frame.
+    pub frame_interval: Duration,
+    /// Manual exposure as read back, if one was set.
+    pub exposure: Option<Duration>,
+    /// Gain as read back (device units), if one was set.
+    pub gain: Option<i64>,
+    /// Driver name (e.g. `uvcvideo`).
+    pub driver: String,
+    /// Card name (the camera's product name).
+    pub card: String,
+    /// Bus info (e.g. `usb-0000:00:14.0-2`): cameras with the same controller share bandwidth.
+    pub bus: String,
+}
+
+/// One buffer as the capture thread copied it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CapturedBuffer {
+    /// The `bytesused` bytes of the buffer.
+    pub data: Vec<u8>,
+    /// Kernel timestamp of the buffer.
+    pub kernel_time: Duration,
+    /// CLOCK_MONOTONIC when the thread dequeued it.
+    pub host_time: Duration,
+    /// Kernel sequence number.
+    pub sequence: u32,
+    /// The buffer's V4L2 flags (`V4L2_BUF_FLAG_*`).
+    pub flags: u32,
+}
+
+/// Turn a captured buffer into a [`SourceFrame`] with the timing rules of the module docs.
+pub fn to_source_frame(buf: CapturedBuffer, mode: &NegotiatedMode) -> SourceFrame {
+    let flags = Flags::from(buf.flags);
+    let ts_type = flags & Flags::TIMESTAMP_MASK;
+    let interval = mode.frame_interval;
+    let (timestamp, exposure_start) = if ts_type == Flags::TIMESTAMP_MONOTONIC {
+        let soe = flags & Flags::TSTAMP_SRC_MASK == Flags::TSTAMP_SRC_SOE;
+        let back = if soe { interval } else { 2 * interval };
+        (buf.kernel_time, buf.kernel_time.saturating_sub(back))
+    } else {
+        (buf.host_time, buf.host_time.saturating_sub(3 * interval))
+    };
+    SourceFrame {
+        raw: RawImage {
+            format: mode.format,
+            width: mode.width,
+            height: mode.height,
+            stride: mode.stride,
+            data: buf.data,
+        },
+        timestamp,
+        exposure_start,
+        sequence: u64::from(buf.sequence),
+    }
+}
+
+/// A streaming V4L2 camera. Dropping it stops the stream and its thread.
+pub struct V4l2Source {
+    config: CameraConfig,
+    name: String,
+    mode: NegotiatedMode,
+    ring: Arc<FrameRing<CapturedBuffer>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+fn io_err(device: &str, what: &str, e: std::io::Error) -> DriverError {
+    DriverError::CameraIo {
+        device: device.into(),
+        what: what.into(),
+        hint: hint_for_os_error(e.raw_os_error(), what),
+        source: e,
+    }
+}
+
+fn end_to_error(device: &str, end: RingEnd) -> DriverError {
+    if end.disconnected {
+        return DriverError::CameraDisconnected {
+            device: device.into(),
+            what: format!("{}: {}", end.what, end.message),
+        };
+    }
+    let source = match end.errno {
+        Some(n) => std::io::Error::from_raw_os_error(n),
+        None => std::io::Error::other(end.message.clone()),
+    };
+    io_err(device, &end.what, source)
+}
+
+fn duration_of(t: v4l::Timestamp) -> Duration {
+    let secs = u64::try_from(t.sec).unwrap_or(0);
+    let micros = u64::try_from(t.usec).unwrap_or(0);
+    Duration::from_secs(secs) + Duration::from_micros(micros)
+}
+
+impl V4l2Source {
+    /// Open, configure and start streaming `config.device`. Fails with a hint when the device
+    /// is missing, busy, not a capture node, refuses the mode or a control, or cannot stream
+    /// (ENOSPC: USB bandwidth).
+    pub fn open(config: &CameraConfig) -> Result<Self, DriverError> {
+        config.validate()?;
+        let name = config.device_name();
+        let (mode, stream) = configure(config, &name)?;
+        let ring = Arc::new(FrameRing::new(RING_FRAMES));
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread = spawn_capture(stream, &name, Arc::clone(&ring), Arc::clone(&stop))?;
+        Ok(V4l2Source {
+            config: config.clone(),
+            name,
+            mode,
+            ring,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// What the device gave.
+    pub fn mode(&self) -> &NegotiatedMode {
+        &self.mode
+    }
+
+    /// Frames the ring overwrote because nobody read them (normal while idle).
+    pub fn overwritten(&self) -> u64 {
+        self.ring.overwritten()
+    }
+
+    fn shutdown(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            if t.join().is_err() {
+                tracing::warn!("{}: capture thread panicked while stopping", self.name);
+            }
+        }
+    }
+}
+
+impl Drop for V4l2Source {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+fn configure(
+    config: &CameraConfig,
+    name: &str,
+) -> Result<(NegotiatedMode, Stream<'static>), DriverError> {
+    let dev = Device::with_path(&config.device).map_err(|e| io_err(name, "open", e))?;
+    let caps = dev
+        .query_caps()
+        .map_err(|e| io_err(name, "query capabilities", e))?;
+    let flags = caps.capabilities;
+    if !flags.contains(v4l::capability::Flags::VIDEO_CAPTURE)
+        || !flags.contains(v4l::capability::Flags::STREAMING)
+    {
+        return Err(DriverError::CameraFormat {
+            device: name.into(),
+            what: format!(
+                "{} ({}) is not a streaming video capture node",
+                caps.card, caps.driver
+            ),
+            hint: hint_for_os_error(Some(libc::ENOTTY), "query capabilities"),
+        });
+    }
+    let want = Format::new(
+        config.width,
+        config.height,
+        FourCC::new(&config.format.fourcc()),
+    );
+    let got = dev
+        .set_format(&want)
+        .map_err(|e| io_err(name, "set format", e))?;
+    if got.fourcc != want.fourcc || got.width != config.width || got.height != config.height {
+        return Err(DriverError::CameraFormat {
+            device: name.into(),
+            what: format!(
+                "asked for {} {}x{}, the device gave {} {}x{}",
+                config.format, config.width, config.height, got.fourcc, got.width, got.height
+            ),
+            hint: format!(
+                "`hips camera list` shows the formats and sizes {} offers.",
+                caps.card
+            ),
+        });
+    }
+    let stride = match config.format {
+        PixelFormat::Mjpeg => 0,
+        _ => got.stride,
+    };
+    if let Some(fps) = config.fps {
+        dev.set_params(&Parameters::with_fps(fps))
+            .map_err(|e| io_err(name, "set frame rate", e))?;
+    }
+    let params = dev
+        .params()
+        .map_err(|e| io_err(name, "read frame rate", e))?;
+    let frame_interval = if params.interval.denominator == 0 || params.interval.numerator == 0 {
+        tracing::warn!("{name}: device reports no frame interval; assuming 1/30 s");
+        Duration::from_secs_f64(1.0 / 30.0)
+    } else {
+        Duration::from_secs_f64(
+            f64::from(params.interval.numerator) / f64::from(params.interval.denominator),
+        )
+    };
+    if let Some(fps) = config.fps {
+        let got_fps = 1.0 / frame_interval.as_secs_f64();
+        if (got_fps - f64::from(fps)).abs() > 0.05 * f64::from(fps) {
+            return Err(DriverError::CameraFormat {
+                device: name.into(),
+                what: format!(
+                    "asked for {fps} fps, the device gives {got_fps:.2} fps at {} {}x{}",
+                    config.format, config.width, config.height
+                ),
+                hint: "`hips camera list` shows the frame rates of each size.".into(),
+            });
+        }
+    }
+    let exposure = match config.exposure {
+        Some(e) => Some(set_manual_exposure(&dev, name, e)?),
+        None => None,
+    };
+    let gain = match config.gain {
+        Some(g) => Some(set_gain(&dev, name, g)?),
+        None => None,
+    };
+    let mut stream = Stream::with_buffers(&dev, Type::VideoCapture, config.buffers)
+        .map_err(|e| io_err(name, "request buffers", e))?;
+    stream.set_timeout(STARTUP_TIMEOUT);
+    let mode = NegotiatedMode {
+        format: config.format,
+        width: got.width,
+        height: got.height,
+        stride,
+        frame_interval,
+        exposure,
+        gain,
+        driver: caps.driver,
+        card: caps.card,
+        bus: caps.bus,
+    };
+    Ok((mode, stream))
+}
+
+/// Start streaming on a new thread; returns once the first frame arrived or streaming failed.
+fn spawn_capture(
+    mut stream: Stream<'static>,
+    name: &str,
+    ring: Arc<FrameRing<CapturedBuffer>>,
+    stop: Arc<AtomicBool>,
+) -> Result<JoinHandle<()>, DriverError> {
+    let (started_tx, started_rx) = mpsc::sync_channel::<Result<(), RingEnd>>(1);
+    let thread_name = format!("capture {name}");
+    let device = name.to_string();
+    let handle = std::thread::Builder::new()
+        .name(thread_name)
+        .spawn(move || {
+            // The first `next` queues every buffer and starts the stream (ENOSPC shows here).
+            match read_one(&mut stream, "start streaming") {
+                Ok(buf) => {
+                    ring.push(buf);
+                    let _ = started_tx.send(Ok(()));
+                }
+                Err(end) => {
+                    let _ = started_tx.send(Err(end));
+                    return;
+                }
+            }
+            let handle = stream.handle();
+            while !stop.load(Ordering::SeqCst) {
+                // Wait here, not inside `next`: a timeout inside `next` would leave it unable
+                // to requeue its buffer.
+                match handle.poll(libc::POLLIN, POLL_SLICE_MS) {
+                    Ok(0) => continue,
+                    Ok(_) => {}
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                    Err(e) => {
+                        ring.end(ring_end("wait for a frame", &e));
+                        return;
+                    }
+                }
+                match read_one(&mut stream, "dequeue buffer") {
+                    Ok(buf) => ring.push(buf),
+                    Err(end) => {
+                        tracing::debug!("{device}: capture thread ends: {}", end.message);
+                        ring.end(end);
+                        return;
+                    }
+                }
+            }
+        })
+        .map_err(|e| io_err(name, "start capture thread", e))?;
+    match started_rx.recv() {
+        Ok(Ok(())) => Ok(handle),
+        Ok(Err(end)) => {
+            let _ = handle.join();
+            if end.errno == Some(libc::ETIMEDOUT) || end.message.contains("VIDIOC_DQBUF") {
+                return Err(DriverError::CameraStalled {
+                    device: name.into(),
+                    waited_ms: STARTUP_TIMEOUT.as_secs_f64() * 1e3,
+                    hint: "The stream started but no frame came: try another USB port, a lower \
+                           --size or --fps, or replug the camera."
+                        .into(),
+                });
+            }
+            Err(end_to_error(name, end))
+        }
+        Err(_) => {
+            let _ = handle.join();
+            Err(DriverError::CameraStalled {
+                device: name.into(),
+                waited_ms: 0.0,
+                hint: "The capture thread stopped before the first frame.".into(),
+            })
+        }
+    }
+}
+
+fn ring_end(what: &str, e: &std::io::Error) -> RingEnd {
+    RingEnd {
+        disconnected: e.raw_os_error() == Some(libc::ENODEV),
+        what: what.into(),
+        errno: e.raw_os_error(),
+        message: e.to_string(),
+    }
+}
+
+/// Dequeue one good buffer (skipping ones the driver flagged as errors) and copy it out.
+fn read_one(stream: &mut Stream<'static>, what: &str) -> Result<CapturedBuffer, RingEnd> {
+    loop {
+        let (bytes, meta) = CaptureStream::next(stream).map_err(|e| ring_end(what, &e))?;
+        if meta.flags.contains(Flags::ERROR) {
+            tracing::debug!(
+                "skipping buffer {} flagged as corrupt by the driver",
+                meta.sequence
+            );
+            continue;
+        }
+        let used = (meta.bytesused as usize).min(bytes.len());
+        let host_time = monotonic_now().unwrap_or_default();
+        return Ok(CapturedBuffer {
+            data: bytes[..used].to_vec(),
+            kernel_time: duration_of(meta.timestamp),
+            host_time,
+            sequence: meta.sequence,
+            flags: meta.flags.bits(),
+        });
+    }
+}
+
+impl FrameSource for V4l2Source {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn now(&self) -> Result<Duration, DriverError> {
+        monotonic_now()
+    }
+
+    fn next_frame(&mut self, timeout: Duration) -> Result<SourceFrame, DriverError> {
+        match self.ring.pop(timeout) {
+            Ok(buf) => Ok(to_source_frame(buf, &self.mode)),
+            Err(PopError::Timeout) => Err(DriverError::CameraStalled {
+                device: self.name.clone(),
+                waited_ms: timeout.as_secs_f64() * 1e3,
+                hint: "The camera stopped delivering frames: with auto exposure in low light \
+                       the rate can drop far (set --exposure-ms); check the cable and that no \
+                       other program uses the camera."
+                    .into(),
+            }),
+            Err(PopError::Ended(end)) => Err(end_to_error(&self.name, end)),
+        }
+    }
+
+    fn reopen(&mut self) -> Result<(), DriverError> {
+        self.shutdown();
+        let (mode, stream) = configure(&self.config, &self.name)?;
+        let ring = Arc::new(FrameRing::new(RING_FRAMES));
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread = spawn_capture(stream, &self.name, Arc::clone(&ring), Arc::clone(&stop))?;
+        self.mode = mode;
+        self.ring = ring;
+        self.stop = stop;
+        self.thread = Some(thread);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mode() -> NegotiatedMode {
+        NegotiatedMode {
+            format: PixelFormat::Grey,
+            width: 2,
+            height: 1,
+            stride: 2,
+            frame_interval: Duration::from_millis(40),
+            exposure: None,
+            gain: None,
+            driver: "test".into(),
+            card: "test".into(),
+            bus: "test".into(),
+        }
+    }
+
+    fn buf(flags: Flags) -> CapturedBuffer {
+        CapturedBuffer {
+            data: vec![1, 2],
+            kernel_time: Duration::from_millis(1000),
+            host_time: Duration::from_millis(1010),
+            sequence: 7,
+            flags: flags.bits(),
+        }
+    }
+
+    #[test]
+    fn monotonic_start_of_frame_backs_off_one_interval() {
+        let f = to_source_frame(
+            buf(Flags::TIMESTAMP_MONOTONIC | Flags::TSTAMP_SRC_SOE),
+            &mode(),
+        );
+        assert_eq!(f.timestamp, Duration::from_millis(1000));
+        assert_eq!(f.exposure_start, Duration::from_millis(960));
+        assert_eq!(f.sequence, 7);
+        assert_eq!(f.raw.data, vec![1, 2]);
+        assert_eq!(f.raw.stride, 2);
+    }
+
+    #[test]
+    fn monotonic_end_of_frame_backs_off_two_intervals() {
+        let f = to_source_frame(buf(Flags::TIMESTAMP_MONOTONIC), &mode());
+        assert_eq!(f.timestamp, Duration::from_millis(1000));
+        assert_eq!(f.exposure_start, Duration::from_millis(920));
+    }
+
+    #[test]
+    fn unknown_clock_uses_the_host_dequeue_time() {
+        let f = to_source_frame(buf(Flags::TIMESTAMP_COPY), &mode());
+        assert_eq!(f.timestamp, Duration::from_millis(1010));
+        assert_eq!(f.exposure_start, Duration::from_millis(890));
+        let early = CapturedBuffer {
+            host_time: Duration::from_millis(5),
+            ..buf(Flags::empty())
+        };
+        assert_eq!(
+            to_source_frame(early, &mode()).exposure_start,
+            Duration::ZERO
+        );
+    }
+
+    #[test]
+    fn ended_ring_maps_to_disconnect_or_io_error_with_hint() {
+        let gone = RingEnd {
+            disconnected: true,
+            what: "dequeue buffer".into(),
+            errno: Some(libc::ENODEV),
+            message: "No such device".into(),
+        };
+        assert!(matches!(
+            end_to_error("/dev/video0", gone),
+            DriverError::CameraDisconnected { .. }
+        ));
+        let full = RingEnd {
+            disconnected: false,
+            what: "start streaming".into(),
+            errno: Some(libc::ENOSPC),
+            message: "No space left on device".into(),
+        };
+        let e = end_to_error("/dev/video2", full).to_string();
+        assert!(
+            e.contains("/dev/video2") && e.contains("start streaming"),
+            "{e}"
+        );
+        assert!(e.contains("USB bandwidth") && e.contains("mjpeg"), "{e}");
+    }
+
+    #[test]
+    fn opening_a_missing_device_says_what_to_do() {
+        let e = V4l2Source::open(&CameraConfig::new("/dev/hips-no-such-camera"))
+            .err()
+            .unwrap();
+        let s = e.to_string();
+        assert!(
+            s.contains("/dev/hips-no-such-camera") && s.contains("open"),
+            "{s}"
+        );
+        assert!(s.contains("hips camera list"), "{s}");
+    }
+}
