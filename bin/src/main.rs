@@ -18,6 +18,8 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     // Each command lives in its own file under `cmd/`; add one variant per command here.
+    /// Stereo USB cameras: list them, capture a pair, record pairs for replay.
+    Camera(cmd::camera::CameraArgs),
 }
 
 fn init_logging(verbose: u8) {
@@ -38,7 +40,9 @@ fn init_logging(verbose: u8) {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     init_logging(cli.verbose);
-    let result: anyhow::Result<()> = match cli.command {};
+    let result: anyhow::Result<()> = match cli.command {
+        Command::Camera(args) => cmd::camera::run(args),
+    };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

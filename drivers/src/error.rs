@@ -18,14 +18,14 @@ pub enum DriverError {
 
     // ---- cameras (drivers/src/camera/) ----
     /// A V4L2 operation on a camera failed; `hint` says what the user can do about it.
-    #[error("camera {device}: {what}: {source}. {hint}")]
+    #[error("camera {device}: {what}: {os_error}. {hint}")]
     CameraIo {
         /// Device path, e.g. `/dev/video0` or `/dev/v4l/by-id/usb-…-video-index0`.
         device: String,
         /// The operation that failed, e.g. `start streaming`.
         what: String,
-        /// The underlying OS error.
-        source: std::io::Error,
+        /// The underlying OS error (shown in the message, so not chained as a source).
+        os_error: std::io::Error,
         /// What to do about it (may be empty when nothing useful is known).
         hint: String,
     },
@@ -160,13 +160,13 @@ pub enum DriverError {
         pairs: usize,
     },
     /// Writing a recording failed.
-    #[error("recording to {}: {what}: {source}", path.display())]
+    #[error("recording to {}: {what}: {os_error}", path.display())]
     Record {
         /// The file being written.
         path: PathBuf,
         /// What was being done.
         what: String,
-        /// The underlying error.
-        source: std::io::Error,
+        /// The underlying error (shown in the message, so not chained as a source).
+        os_error: std::io::Error,
     },
 }

@@ -140,7 +140,7 @@ fn set(dev: &Device, device: &str, control: &str, id: u32, value: i64) -> Result
         device: device.into(),
         what: format!("set {control} = {value}"),
         hint: hint_for_os_error(e.raw_os_error(), "set control"),
-        source: e,
+        os_error: e,
     })
 }
 
@@ -163,7 +163,7 @@ fn get(dev: &Device, device: &str, control: &str, id: u32) -> Result<i64, Driver
             device: device.into(),
             what: format!("read {control}"),
             hint: hint_for_os_error(e.raw_os_error(), "read control"),
-            source: e,
+            os_error: e,
         }),
     }
 }
@@ -178,7 +178,7 @@ fn query(
         device: device.into(),
         what: format!("query control {control}"),
         hint: hint_for_os_error(e.raw_os_error(), "query control"),
-        source: e,
+        os_error: e,
     })
 }
 

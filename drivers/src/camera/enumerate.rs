@@ -211,6 +211,14 @@ pub fn describe(path: &Path) -> CameraInfo {
     info
 }
 
+/// The USB host controller of a V4L2 bus string (`usb-0000:00:14.0-2` → `0000:00:14.0`).
+/// Cameras on the same controller share its bandwidth, whatever port or hub they are on.
+pub fn usb_controller(bus: &str) -> Option<&str> {
+    let rest = bus.strip_prefix("usb-")?;
+    let (controller, _port) = rest.rsplit_once('-')?;
+    (!controller.is_empty()).then_some(controller)
+}
+
 /// Every `/dev/videoN` of this machine, described. Empty when there is none.
 pub fn list_cameras() -> Vec<CameraInfo> {
     video_nodes(Path::new("/dev"))
@@ -267,6 +275,17 @@ mod tests {
         assert!(!info.capture);
         let e = info.error.unwrap();
         assert!(e.contains("open") && e.contains("by-id"), "{e}");
+    }
+
+    #[test]
+    fn usb_controller_of_bus_info() {
+        assert_eq!(usb_controller("usb-0000:00:14.0-2"), Some("0000:00:14.0"));
+        assert_eq!(usb_controller("usb-0000:00:14.0-2.1"), Some("0000:00:14.0"));
+        assert_eq!(
+            usb_controller("usb-xhci-hcd.1.auto-1"),
+            Some("xhci-hcd.1.auto")
+        );
+        assert_eq!(usb_controller("platform:vivid-000"), None);
     }
 
     #[test]

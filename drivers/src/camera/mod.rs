@@ -39,7 +39,7 @@ pub(crate) mod scripted;
 pub use clock::monotonic_now;
 pub use config::{exposure_from_ms, parse_size, CameraConfig};
 pub use decode::RawImage;
-pub use enumerate::{describe, list_cameras, CameraInfo, FormatInfo, SizeInfo};
+pub use enumerate::{describe, list_cameras, usb_controller, CameraInfo, FormatInfo, SizeInfo};
 pub use hint::hint_for_os_error;
 pub use pairing::{CameraCounts, CaptureReport, PairingConfig, StereoPair};
 pub use pixel_format::PixelFormat;

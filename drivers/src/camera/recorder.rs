@@ -27,7 +27,7 @@ fn record_err(path: &Path, what: &str, source: std::io::Error) -> DriverError {
     DriverError::Record {
         path: path.to_path_buf(),
         what: what.into(),
-        source,
+        os_error: source,
     }
 }
 

@@ -160,7 +160,7 @@ impl FrameSource for ScriptedSource {
             return Err(DriverError::CameraIo {
                 device: self.name.clone(),
                 what: "open".into(),
-                source: std::io::Error::from_raw_os_error(libc::ENOENT),
+                os_error: std::io::Error::from_raw_os_error(libc::ENOENT),
                 hint: String::new(),
             });
         }

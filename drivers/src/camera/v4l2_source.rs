@@ -114,7 +114,7 @@ fn io_err(device: &str, what: &str, e: std::io::Error) -> DriverError {
         device: device.into(),
         what: what.into(),
         hint: hint_for_os_error(e.raw_os_error(), what),
-        source: e,
+        os_error: e,
     }
 }
 
@@ -157,6 +157,11 @@ impl V4l2Source {
             stop,
             thread: Some(thread),
         })
+    }
+
+    /// The settings it was opened with.
+    pub fn config(&self) -> &CameraConfig {
+        &self.config
     }
 
     /// What the device gave.
