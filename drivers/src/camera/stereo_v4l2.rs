@@ -14,12 +14,18 @@ pub fn open_v4l2_stereo(
     pairing: PairingConfig,
 ) -> Result<V4l2StereoCamera, DriverError> {
     pairing.validate()?;
-    if left.device == right.device {
+    let same = left.device == right.device
+        || matches!(
+            (std::fs::canonicalize(&left.device), std::fs::canonicalize(&right.device)),
+            (Ok(a), Ok(b)) if a == b
+        );
+    if same {
         return Err(DriverError::CameraSetting {
             setting: "right".into(),
             what: format!(
-                "left and right are the same device {}",
-                left.device.display()
+                "left {} and right {} are the same device",
+                left.device.display(),
+                right.device.display()
             ),
         });
     }

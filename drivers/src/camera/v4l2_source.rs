@@ -32,6 +32,8 @@ const RING_FRAMES: usize = 8;
 const POLL_SLICE_MS: i32 = 200;
 /// Longest wait for the first frame after starting the stream.
 const STARTUP_TIMEOUT: Duration = Duration::from_secs(5);
+/// Driver-flagged corrupt frames tolerated before the first good one.
+const STARTUP_CORRUPT_FRAMES: usize = 30;
 
 /// What the device actually gave after configuration.
 #[derive(Debug, Clone, PartialEq)]
@@ -304,10 +306,29 @@ fn spawn_capture(
         .name(thread_name)
         .spawn(move || {
             // The first `next` queues every buffer and starts the stream (ENOSPC shows here).
-            match read_one(&mut stream, "start streaming") {
-                Ok(buf) => {
+            let mut first = read_one(&mut stream, "start streaming");
+            for _ in 0..STARTUP_CORRUPT_FRAMES {
+                if !matches!(first, Ok(None)) {
+                    break;
+                }
+                first = read_one(&mut stream, "dequeue buffer");
+            }
+            match first {
+                Ok(Some(buf)) => {
                     ring.push(buf);
                     let _ = started_tx.send(Ok(()));
+                }
+                Ok(None) => {
+                    let _ = started_tx.send(Err(RingEnd {
+                        disconnected: false,
+                        what: "start streaming".into(),
+                        errno: Some(libc::EIO),
+                        message: format!(
+                            "the first {STARTUP_CORRUPT_FRAMES} frames were all flagged corrupt \
+                             by the driver (try --format mjpeg or a lower --size)"
+                        ),
+                    }));
+                    return;
                 }
                 Err(end) => {
                     let _ = started_tx.send(Err(end));
@@ -328,7 +349,8 @@ fn spawn_capture(
                     }
                 }
                 match read_one(&mut stream, "dequeue buffer") {
-                    Ok(buf) => ring.push(buf),
+                    Ok(Some(buf)) => ring.push(buf),
+                    Ok(None) => {}
                     Err(end) => {
                         tracing::debug!("{device}: capture thread ends: {}", end.message);
                         ring.end(end);
@@ -373,27 +395,26 @@ fn ring_end(what: &str, e: &std::io::Error) -> RingEnd {
     }
 }
 
-/// Dequeue one good buffer (skipping ones the driver flagged as errors) and copy it out.
-fn read_one(stream: &mut Stream<'static>, what: &str) -> Result<CapturedBuffer, RingEnd> {
-    loop {
-        let (bytes, meta) = CaptureStream::next(stream).map_err(|e| ring_end(what, &e))?;
-        if meta.flags.contains(Flags::ERROR) {
-            tracing::debug!(
-                "skipping buffer {} flagged as corrupt by the driver",
-                meta.sequence
-            );
-            continue;
-        }
-        let used = (meta.bytesused as usize).min(bytes.len());
-        let host_time = monotonic_now().unwrap_or_default();
-        return Ok(CapturedBuffer {
-            data: bytes[..used].to_vec(),
-            kernel_time: duration_of(meta.timestamp),
-            host_time,
-            sequence: meta.sequence,
-            flags: meta.flags.bits(),
-        });
+/// Dequeue one buffer and copy it out; `None` for a buffer the driver flagged as corrupt
+/// (`V4L2_BUF_FLAG_ERROR`, e.g. an incomplete USB transfer), which is skipped.
+fn read_one(stream: &mut Stream<'static>, what: &str) -> Result<Option<CapturedBuffer>, RingEnd> {
+    let (bytes, meta) = CaptureStream::next(stream).map_err(|e| ring_end(what, &e))?;
+    if meta.flags.contains(Flags::ERROR) {
+        tracing::debug!(
+            "skipping buffer {} flagged as corrupt by the driver",
+            meta.sequence
+        );
+        return Ok(None);
     }
+    let used = (meta.bytesused as usize).min(bytes.len());
+    let host_time = monotonic_now().unwrap_or_default();
+    Ok(Some(CapturedBuffer {
+        data: bytes[..used].to_vec(),
+        kernel_time: duration_of(meta.timestamp),
+        host_time,
+        sequence: meta.sequence,
+        flags: meta.flags.bits(),
+    }))
 }
 
 impl FrameSource for V4l2Source {
