@@ -31,6 +31,8 @@ enum Command {
     Servo(cmd::servo::ServoArgs),
     /// Serve emulated Dynamixel servos on a pty until Ctrl-C.
     MockServo(cmd::mock_servo::MockServoArgs),
+    /// Stereo USB cameras: list them, capture a pair, record pairs for replay.
+    Camera(cmd::camera::CameraArgs),
 }
 
 fn init_logging(verbose: u8) {
@@ -57,6 +59,7 @@ fn main() -> std::process::ExitCode {
         Command::SimStudy(args) => cmd::sim_study::run(args),
         Command::Servo(args) => cmd::servo::run(args),
         Command::MockServo(args) => cmd::mock_servo::run(args),
+        Command::Camera(args) => cmd::camera::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

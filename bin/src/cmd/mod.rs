@@ -1,8 +1,8 @@
 //! One module per subcommand.
-pub mod model;
+pub mod camera;
 pub mod detect;
-pub mod sim_study;
-
 pub mod ids;
 pub mod mock_servo;
+pub mod model;
 pub mod servo;
+pub mod sim_study;
