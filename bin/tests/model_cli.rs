@@ -304,3 +304,82 @@ fn malformed_input_lines_are_errors_naming_the_line() {
     let out = hips(&["model", "triangulate", m, m, "--sigma-px", "-1"], "");
     assert!(!out.status.success());
 }
+
+#[test]
+fn triangulate_adds_the_model_covariance_when_asked() {
+    use hips::camera::triangulate::{model_covariance, triangulate_optimal};
+    let v = common::vectors();
+    let m = models_dir();
+    let dir = common::temp_dir("cli-modelcov");
+    let mut paths = Vec::new();
+    let mut files = Vec::new();
+    for name in ["stereo_left_cm.cahvor", "stereo_right_cm.cahvor"] {
+        let mut f = ModelFile::read(m.join(name)).unwrap();
+        // 0.1 cm on C, 1 px on H and V, 1e-3 on A, O, R (variances on the diagonal).
+        let sd = [0.1, 1e-3, 1.0, 1.0, 1e-3, 1e-3];
+        f.covariance = Some(nalgebra::DMatrix::from_fn(18, 18, |i, j| {
+            if i == j {
+                sd[i / 3] * sd[i / 3]
+            } else {
+                0.0
+            }
+        }));
+        let p = dir.join(name);
+        f.write(&p).unwrap();
+        paths.push(p.to_str().unwrap().to_string());
+        files.push(f);
+    }
+    let c = &v["triangulation"]["cases"][3];
+    let (ql, qr) = (
+        common::v2(&c["q_left_noisy"]),
+        common::v2(&c["q_right_noisy"]),
+    );
+    let input = format!("{},{},{},{}\n", ql.x, ql.y, qr.x, qr.y);
+    let args = ["model", "triangulate", &paths[0], &paths[1]];
+    let plain = numbers(ok_stdout(&args, &input).trim());
+    let mut with = args.to_vec();
+    with.push("--with-model-covariance");
+    let both = numbers(ok_stdout(&with, &input).trim());
+    let (l, r) = (&files[0].model, &files[1].model);
+    let t = triangulate_optimal(l, r, &ql, &qr, 0.5).unwrap();
+    let extra = model_covariance(
+        l,
+        r,
+        &t.point,
+        files[0].covariance.as_ref(),
+        files[1].covariance.as_ref(),
+    )
+    .unwrap();
+    assert!(
+        extra.trace() > 0.1 * t.covariance.trace(),
+        "model term too small to test"
+    );
+    let unique = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
+    for (k, (i, j)) in unique.iter().enumerate() {
+        let want = t.covariance[(*i, *j)] + extra[(*i, *j)];
+        assert!(
+            (both[3 + k] - want).abs() <= 1e-12 * want.abs().max(1e-6),
+            "{k}"
+        );
+        assert!(
+            (plain[3 + k] - t.covariance[(*i, *j)]).abs() <= 1e-12,
+            "{k}"
+        );
+    }
+    assert_eq!(&both[..3], &plain[..3]);
+    // Models without S: the flag is refused, naming the file.
+    let no_s = m.join("stereo_left_cm.cahvor");
+    let out = hips(
+        &[
+            "model",
+            "triangulate",
+            no_s.to_str().unwrap(),
+            &paths[1],
+            "--with-model-covariance",
+        ],
+        &input,
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("stereo_left_cm.cahvor: no covariance S"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -425,7 +425,7 @@ proptest! {
             internal_covariance: cov_seed.map(|s| Matrix5::from_fn(|i, j| s + (i * 5 + j) as f64)),
             comment: comment.iter().map(|c| c.trim().to_string()).collect(),
         };
-        let text = file.to_text();
+        let text = file.to_text().unwrap();
         let back = ModelFile::parse(&text, Path::new("rt")).unwrap();
         prop_assert_eq!(bits(&back.model), bits(&file.model), "{}", text);
         prop_assert_eq!(back.model.kind, file.model.kind);
@@ -480,4 +480,32 @@ fn shipped_example_models_read_and_agree_with_the_vectors() {
         &v["triangulation"]["right_camera"],
         1e-15,
     );
+}
+
+#[test]
+fn unwritable_models_are_refused() {
+    let m = CameraModel::cahvor(
+        Vector3::zeros(),
+        Vector3::z(),
+        Vector3::new(500.0, 0.0, 320.0),
+        Vector3::new(0.0, 500.0, 240.0),
+        Vector3::z(),
+        Vector3::zeros(),
+    )
+    .unwrap();
+    let mut f = ModelFile::new(m);
+    f.covariance = Some(DMatrix::identity(12, 12));
+    let e = f.to_text().unwrap_err();
+    assert!(e.to_string().contains("12x12 but the model has 18"), "{e}");
+    f.covariance = None;
+    f.model.h.y = f64::NAN;
+    assert!(matches!(f.to_text(), Err(HipsError::NotFinite { .. })));
+    let dir = common::temp_dir("model-unwritable");
+    assert!(f.write(dir.join("x.cahvor")).is_err());
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        0,
+        "nothing written"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }

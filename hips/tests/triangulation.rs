@@ -273,3 +273,64 @@ fn swapped_pixels_do_not_give_a_point() {
     ));
     assert!(triangulate_optimal(&left, &right, &ql, &qr, -1.0).is_err());
 }
+
+/// The sensitivity of the optimum to the model parameters matches re-triangulating with
+/// perturbed models (central differences), and the model covariance is G S Gᵀ.
+#[test]
+fn model_sensitivity_matches_finite_differences() {
+    use hips::camera::triangulate::{model_covariance, model_sensitivity};
+    let v = common::vectors();
+    let (left, right) = pair(&v);
+    let c = &v["triangulation"]["cases"][2];
+    let ql = common::v2(&c["q_left_exact"]);
+    let qr = common::v2(&c["q_right_exact"]);
+    let p = triangulate_optimal(&left, &right, &ql, &qr, 0.5)
+        .unwrap()
+        .point;
+    let (gl, gr) = model_sensitivity(&left, &right, &p).unwrap();
+    assert_eq!((gl.nrows(), gl.ncols(), gr.ncols()), (3, 18, 18));
+    // C, H, V, R components (A and O are constrained to unit length in a model).
+    let params: Vec<usize> = (0..3).chain(6..12).chain(15..18).collect();
+    let mut worst = 0.0f64;
+    for &k in &params {
+        for (is_left, g) in [(true, &gl), (false, &gr)] {
+            let h = 1e-6 * if k < 3 { 1.0 } else { 10.0 };
+            let bump = |d: f64| {
+                let (mut l, mut r) = (left.clone(), right.clone());
+                let m = if is_left { &mut l } else { &mut r };
+                let field = match k / 3 {
+                    0 => &mut m.c,
+                    2 => &mut m.h,
+                    3 => &mut m.v,
+                    _ => &mut m.r,
+                };
+                field[k % 3] += d;
+                triangulate_optimal(&l, &r, &ql, &qr, 0.5).unwrap().point
+            };
+            let fd = (bump(h) - bump(-h)) / (2.0 * h);
+            let col = Vector3::new(g[(0, k)], g[(1, k)], g[(2, k)]);
+            let rel = (fd - col).amax() / col.amax().max(1e-3);
+            worst = worst.max(rel);
+            assert!(rel < 1e-4, "param {k} left={is_left}: fd {fd:?} vs {col:?}");
+        }
+    }
+    eprintln!("model sensitivity vs central differences: worst {worst:e} relative");
+    // Σ = G S Gᵀ: with S = I on the left only, the trace is |G_left|²_F.
+    let s = nalgebra::DMatrix::identity(18, 18);
+    let cov = model_covariance(&left, &right, &p, Some(&s), None).unwrap();
+    close(
+        "trace",
+        cov.trace(),
+        gl.norm_squared(),
+        1e-9 * gl.norm_squared(),
+    );
+    let both = model_covariance(&left, &right, &p, Some(&s), Some(&s)).unwrap();
+    close(
+        "both",
+        both.trace(),
+        gl.norm_squared() + gr.norm_squared(),
+        1e-9 * both.trace(),
+    );
+    let wrong = nalgebra::DMatrix::identity(12, 12);
+    assert!(model_covariance(&left, &right, &p, Some(&wrong), None).is_err());
+}

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use clap::{Args, Subcommand, ValueEnum};
-use hips::camera::triangulate::{triangulate, TriangulationMethod};
+use hips::camera::triangulate::{model_covariance, triangulate, Triangulated, TriangulationMethod};
 use hips::camera::{CameraModel, ModelFile, ModelKind};
 use hips::HipsError;
 use nalgebra::{Vector2, Vector3};
@@ -32,7 +32,7 @@ enum ModelCommand {
     /// Pixels `u,v` on stdin → rays `ox,oy,oz,dx,dy,dz` (origin, unit direction) on stdout.
     Unproject(FileArgs),
     /// Pixel pairs `uL,vL,uR,vR` on stdin → `x,y,z,cxx,cxy,cxz,cyy,cyz,czz` on stdout: the point
-    /// and the 6 unique entries of its covariance (world units²).
+    /// and the 6 unique entries of its covariance (world units²) for pixel noise --sigma-px.
     Triangulate(TriangulateArgs),
 }
 
@@ -73,6 +73,10 @@ struct TriangulateArgs {
     /// Triangulation method.
     #[arg(long, value_enum, default_value_t = Method::Optimal)]
     method: Method,
+    /// Add the uncertainty of the models themselves (their files' covariance `S`) to the
+    /// point covariance (optimal method only).
+    #[arg(long)]
+    with_model_covariance: bool,
     #[command(flatten)]
     unit: UnitArgs,
 }
@@ -114,18 +118,49 @@ pub fn run(args: ModelArgs) -> anyhow::Result<()> {
                     a.sigma_px
                 );
             }
-            let left = load(&a.left, &a.unit)?;
-            let right = load(&a.right, &a.unit)?;
+            let left_file = load_file(&a.left, &a.unit)?;
+            let right_file = load_file(&a.right, &a.unit)?;
             let method = match a.method {
                 Method::Optimal => TriangulationMethod::Optimal,
                 Method::Midpoint => TriangulationMethod::Midpoint,
             };
+            if a.with_model_covariance {
+                if matches!(a.method, Method::Midpoint) {
+                    bail!("--with-model-covariance needs --method optimal");
+                }
+                for (f, p) in [(&left_file, &a.left), (&right_file, &a.right)] {
+                    if f.covariance.is_none() {
+                        bail!(
+                            "{}: no covariance S in the file (absent or all zeros), so \
+                             --with-model-covariance has nothing to add",
+                            p.display()
+                        );
+                    }
+                }
+            }
+            let (left, right) = (&left_file.model, &right_file.model);
             let mut line_no = 0;
             filter(stdin.lock(), &mut out, 4, "uL,vL,uR,vR", |v| {
                 line_no += 1;
                 let ql = Vector2::new(v[0], v[1]);
                 let qr = Vector2::new(v[2], v[3]);
-                match triangulate(&left, &right, &ql, &qr, a.sigma_px, method) {
+                let result = triangulate(left, right, &ql, &qr, a.sigma_px, method).and_then(|t| {
+                    if !a.with_model_covariance {
+                        return Ok(t);
+                    }
+                    let extra = model_covariance(
+                        left,
+                        right,
+                        &t.point,
+                        left_file.covariance.as_ref(),
+                        right_file.covariance.as_ref(),
+                    )?;
+                    Ok(Triangulated {
+                        covariance: t.covariance + extra,
+                        ..t
+                    })
+                });
+                match result {
                     Ok(t) => {
                         let (p, c) = (t.point, t.covariance);
                         Ok(Some(join(&[
@@ -157,13 +192,18 @@ pub fn run(args: ModelArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Load a model, converted to metres when the unit is given.
-fn load(path: &Path, unit: &UnitArgs) -> anyhow::Result<CameraModel> {
+/// Load a model file, converted to metres (model and covariance) when the unit is given.
+fn load_file(path: &Path, unit: &UnitArgs) -> anyhow::Result<ModelFile> {
     let file = ModelFile::read(path)?;
     match unit.length_unit_m {
-        Some(k) => Ok(file.model.scale_world(k)?),
-        None => Ok(file.model),
+        Some(k) => Ok(file.scale_world(k)?),
+        None => Ok(file),
     }
+}
+
+/// Load a model, converted to metres when the unit is given.
+fn load(path: &Path, unit: &UnitArgs) -> anyhow::Result<CameraModel> {
+    Ok(load_file(path, unit)?.model)
 }
 
 /// Numbers joined with commas, each in shortest round-trip form.

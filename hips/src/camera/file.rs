@@ -103,8 +103,75 @@ impl ModelFile {
         })
     }
 
-    /// The file text, in the JPL layout (see the module docs), ending with a newline.
-    pub fn to_text(&self) -> String {
+    /// Refuse what could not be read back: non-finite numbers (the reader rejects them) and a
+    /// covariance whose size does not match the model.
+    fn check_writable(&self) -> Result<()> {
+        let m = &self.model;
+        let named = [
+            ("C", &m.c),
+            ("A", &m.a),
+            ("H", &m.h),
+            ("V", &m.v),
+            ("O", &m.o),
+            ("R", &m.r),
+            ("E", &m.e),
+        ];
+        for (key, v) in named {
+            if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                return Err(HipsError::NotFinite {
+                    what: format!("{key}[{i}] of the model to write"),
+                    value: *x,
+                });
+            }
+        }
+        if let ModelKind::Cahvore { linearity } = m.kind {
+            if !linearity.is_finite() {
+                return Err(HipsError::NotFinite {
+                    what: "linearity L of the model to write".into(),
+                    value: linearity,
+                });
+            }
+        }
+        let n = m.jpl_param_count();
+        if let Some(s) = &self.covariance {
+            if s.shape() != (n, n) {
+                return Err(HipsError::InvalidModel {
+                    reason: format!(
+                        "covariance S is {}x{} but the model has {n} JPL parameters",
+                        s.nrows(),
+                        s.ncols()
+                    ),
+                });
+            }
+        }
+        let matrices = [
+            (
+                "S",
+                self.covariance
+                    .as_ref()
+                    .map(|s| s.iter().copied().collect::<Vec<_>>()),
+            ),
+            (
+                "S internal",
+                self.internal_covariance
+                    .map(|s| s.iter().copied().collect()),
+            ),
+        ];
+        for (key, values) in matrices {
+            if let Some(x) = values.into_iter().flatten().find(|x| !x.is_finite()) {
+                return Err(HipsError::NotFinite {
+                    what: format!("an entry of {key} of the model to write"),
+                    value: x,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The file text, in the JPL layout (see the module docs), ending with a newline. Errors
+    /// on non-finite values or a covariance of the wrong size.
+    pub fn to_text(&self) -> Result<String> {
+        self.check_writable()?;
         let m = &self.model;
         let mut out = String::new();
         for c in &self.comment {
@@ -139,8 +206,8 @@ impl ModelFile {
         let n = m.jpl_param_count();
         push_line(&mut out, "S =");
         match &self.covariance {
-            Some(s) if s.nrows() == n && s.ncols() == n => write_rows(&mut out, s),
-            _ => write_rows(&mut out, &DMatrix::zeros(n, n)),
+            Some(s) => write_rows(&mut out, s),
+            None => write_rows(&mut out, &DMatrix::zeros(n, n)),
         }
         let i = m.internal();
         // The four spaces after `Hs` are what old JPL parsers scan for.
@@ -160,13 +227,14 @@ impl ModelFile {
         let si = self.internal_covariance.unwrap_or_else(Matrix5::zeros);
         let si = DMatrix::from_iterator(5, 5, si.iter().copied());
         write_rows(&mut out, &si);
-        out
+        Ok(out)
     }
 
     /// Write the file atomically: the text goes to a temporary file in the same folder, which
     /// is flushed to disk and then renamed over `path`, so readers never see half a model.
     pub fn write(&self, path: impl AsRef<Path>) -> Result<()> {
         let path = path.as_ref();
+        let text = self.to_text()?;
         let io_err = |source: std::io::Error| HipsError::ModelFileIo {
             path: path.to_path_buf(),
             source,
@@ -188,7 +256,7 @@ impl ModelFile {
         ));
         let result = (|| {
             let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(self.to_text().as_bytes())?;
+            f.write_all(text.as_bytes())?;
             f.sync_all()?;
             drop(f);
             std::fs::rename(&tmp, path)

@@ -6,7 +6,7 @@
 //! models must share them); pixels follow `docs/conventions.md`. Works for central and
 //! noncentral (CAHVORE, E ≠ 0) models alike: ray origins are the per-pixel ones.
 
-use nalgebra::{Matrix2x3, Matrix3, Matrix3x4, Matrix4x3, Vector2, Vector3, Vector4};
+use nalgebra::{DMatrix, Matrix2x3, Matrix3, Matrix3x4, Matrix4x3, Vector2, Vector3, Vector4};
 
 use super::{CameraModel, Ray};
 use crate::error::{HipsError, Result};
@@ -311,4 +311,65 @@ pub fn triangulate(
         }
         TriangulationMethod::Optimal => triangulate_optimal(left, right, q_left, q_right, sigma_px),
     }
+}
+
+/// Sensitivity of the optimal point to each camera's JPL parameters at `point`:
+/// G_i = −(JᵀJ)⁻¹ J_iᵀ ∂π_i/∂θ_i (3×12/18/21, world units per parameter unit; columns in the
+/// order C, A, H, V, O, R, E, A and O as free 3-vectors), returned as (left, right). First order,
+/// exact at zero residual (spec §9).
+pub fn model_sensitivity(
+    left: &CameraModel,
+    right: &CameraModel,
+    point: &Vector3<f64>,
+) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    let fail = |side: &str, e: HipsError| HipsError::Triangulation {
+        reason: format!("the point does not project into the {side} camera: {e}"),
+    };
+    let (_, jl, dl) = left
+        .project_with_param_jacobian(point)
+        .map_err(|e| fail("left", e))?;
+    let (_, jr, dr) = right
+        .project_with_param_jacobian(point)
+        .map_err(|e| fail("right", e))?;
+    let mut j = Matrix4x3::zeros();
+    j.fixed_view_mut::<2, 3>(0, 0).copy_from(&jl);
+    j.fixed_view_mut::<2, 3>(2, 0).copy_from(&jr);
+    let n_inv = normal_inverse(&j, point)?;
+    let g = |ji: &Matrix2x3<f64>, di: &DMatrix<f64>| -> DMatrix<f64> {
+        let a = -(n_inv * ji.transpose());
+        let a = DMatrix::from_iterator(3, 2, a.iter().copied());
+        a * di
+    };
+    Ok((g(&jl, &dl), g(&jr, &dr)))
+}
+
+/// Covariance (world units²) that the models' own uncertainty adds to an optimal point:
+/// Σ G_i S_i G_iᵀ over the cameras that have a covariance `S_i` (the JPL `S` of a model file,
+/// order C, A, H, V, O, R, E, in the models' world unit). Add it to the pixel-noise
+/// covariance of [`triangulate_optimal`] (the two are independent).
+pub fn model_covariance(
+    left: &CameraModel,
+    right: &CameraModel,
+    point: &Vector3<f64>,
+    s_left: Option<&DMatrix<f64>>,
+    s_right: Option<&DMatrix<f64>>,
+) -> Result<Matrix3<f64>> {
+    let (gl, gr) = model_sensitivity(left, right, point)?;
+    let mut cov = Matrix3::zeros();
+    for (side, g, s) in [("left", gl, s_left), ("right", gr, s_right)] {
+        let Some(s) = s else { continue };
+        if s.shape() != (g.ncols(), g.ncols()) {
+            return Err(HipsError::InvalidModel {
+                reason: format!(
+                    "the {side} covariance S is {}x{} but the {side} model has {} JPL parameters",
+                    s.nrows(),
+                    s.ncols(),
+                    g.ncols()
+                ),
+            });
+        }
+        let c = &g * s * g.transpose();
+        cov += Matrix3::from_fn(|i, k| c[(i, k)]);
+    }
+    Ok(cov)
 }
