@@ -90,7 +90,7 @@ pub fn run(args: ModelArgs) -> anyhow::Result<()> {
         ModelCommand::Info(a) => info(&a, &mut out)?,
         ModelCommand::Project(a) => {
             let m = load(&a.file, &a.unit)?;
-            filter(stdin.lock(), &mut out, 3, "x,y,z", |v| {
+            filter(stdin.lock(), &mut out, 3, "x,y,z", |_, v| {
                 match m.project(&Vector3::new(v[0], v[1], v[2])) {
                     Ok(q) => Ok(Some(join(&[q.x, q.y]))),
                     Err(HipsError::NoProjection { .. }) => Ok(None),
@@ -100,7 +100,7 @@ pub fn run(args: ModelArgs) -> anyhow::Result<()> {
         }
         ModelCommand::Unproject(a) => {
             let m = load(&a.file, &a.unit)?;
-            filter(stdin.lock(), &mut out, 2, "u,v", |v| {
+            filter(stdin.lock(), &mut out, 2, "u,v", |_, v| {
                 match m.unproject(&Vector2::new(v[0], v[1])) {
                     Ok(r) => {
                         let (o, d) = (r.origin, r.direction);
@@ -139,9 +139,7 @@ pub fn run(args: ModelArgs) -> anyhow::Result<()> {
                 }
             }
             let (left, right) = (&left_file.model, &right_file.model);
-            let mut line_no = 0;
-            filter(stdin.lock(), &mut out, 4, "uL,vL,uR,vR", |v| {
-                line_no += 1;
+            filter(stdin.lock(), &mut out, 4, "uL,vL,uR,vR", |line_no, v| {
                 let ql = Vector2::new(v[0], v[1]);
                 let qr = Vector2::new(v[2], v[3]);
                 let result = triangulate(left, right, &ql, &qr, a.sigma_px, method).and_then(|t| {
@@ -180,7 +178,7 @@ pub fn run(args: ModelArgs) -> anyhow::Result<()> {
                         | HipsError::NoProjection { .. }
                         | HipsError::NoUnprojection { .. }),
                     ) => {
-                        tracing::warn!("record {line_no}: {e}");
+                        tracing::warn!("stdin line {line_no}: {e}");
                         Ok(None)
                     }
                     Err(e) => Err(e.into()),
@@ -215,13 +213,14 @@ fn join(v: &[f64]) -> String {
 }
 
 /// Apply `f` to each record of `count` numbers read from `input`, one output line per input
-/// line. `f` returns `None` for "no answer" (printed as `none`).
+/// line. `f` gets the 1-based line number and the numbers, and returns `None` for "no answer"
+/// (printed as `none`).
 fn filter(
     input: impl BufRead,
     out: &mut impl Write,
     count: usize,
     layout: &str,
-    mut f: impl FnMut(&[f64]) -> anyhow::Result<Option<String>>,
+    mut f: impl FnMut(usize, &[f64]) -> anyhow::Result<Option<String>>,
 ) -> anyhow::Result<()> {
     for (i, line) in input.lines().enumerate() {
         let line_no = i + 1;
@@ -233,7 +232,7 @@ fn filter(
         }
         let values = parse_record(t, count)
             .with_context(|| format!("stdin line {line_no}: expected `{layout}`, found `{t}`"))?;
-        let answer = f(&values).with_context(|| format!("stdin line {line_no}"))?;
+        let answer = f(line_no, &values).with_context(|| format!("stdin line {line_no}"))?;
         match answer {
             Some(s) => writeln!(out, "{s}")?,
             None => writeln!(out, "none")?,
