@@ -142,6 +142,7 @@ pub enum DriverError {
     UnknownRegister {
         /// What was asked for.
         name: String,
+    },
 
     // ---- cameras (drivers/src/camera/) ----
     /// A V4L2 operation on a camera failed; `hint` says what the user can do about it.
