@@ -5,12 +5,12 @@ pub mod error;
 pub mod fault;
 pub mod oracle;
 pub mod render;
+pub mod servo_emu;
 pub mod sim_arm;
 pub mod sim_camera;
 pub mod study;
 #[cfg(test)]
 mod testutil;
-pub mod servo_emu;
 
 pub use clock::SimClock;
 pub use error::MockError;

@@ -76,11 +76,17 @@ fn edge_crates_depend_on_the_core_only() {
         let (normal, dev) = &deps[edge];
         assert!(normal.contains("hips"), "{edge} must depend on hips");
         for other in WORKSPACE.iter().filter(|w| **w != "hips") {
-            assert!(!normal.contains(*other), "{edge} must not depend on {other}");
+            assert!(
+                !normal.contains(*other),
+                "{edge} must not depend on {other}"
+            );
             // The one sideways edge allowed: tests and benches of an edge crate may run it
             // against the simulated hardware (the driver against the servo emulator).
             if *other != "mock_hw" {
-                assert!(!dev.contains(*other), "{edge} must not dev-depend on {other}");
+                assert!(
+                    !dev.contains(*other),
+                    "{edge} must not dev-depend on {other}"
+                );
             }
         }
         // …but the simulation never depends on what it checks, not even in its tests.
