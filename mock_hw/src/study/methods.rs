@@ -1,7 +1,7 @@
 //! The methods compared by the study: the paper's three, and improvements under their own
 //! names, all on the same data budget (40 preplan + 20 transition samples).
 
-use hips::estimate::{FitOptions, WeightPolicy};
+use hips::estimate::{FitOptions, TransitionWeights, WeightPolicy};
 
 use super::run::{FiducialSensor, MethodContext, MethodRun, StudyArm};
 use crate::error::MockError;
@@ -15,6 +15,13 @@ pub enum Method {
     Static,
     /// On-Line HIPS (eq. 2) with the paper's weights W_j = j, preplan W = 1.
     Online,
+    /// Improvement: On-Line HIPS with exponentially growing transition weights
+    /// W_j = growth^(j−1) (preplan W = 1): the newest, closest samples dominate the local fit.
+    /// Same data as `Online`.
+    OnlineExp {
+        /// Ratio between consecutive transition weights.
+        growth: f64,
+    },
 }
 
 impl Method {
@@ -25,7 +32,9 @@ impl Method {
 
     /// The paper's three and every improvement.
     pub fn all_methods() -> Vec<Method> {
-        Self::paper_methods()
+        let mut m = Self::paper_methods();
+        m.push(Method::OnlineExp { growth: 1.5 });
+        m
     }
 
     /// The report name.
@@ -34,6 +43,7 @@ impl Method {
             Method::Standard => "standard".into(),
             Method::Static => "static".into(),
             Method::Online => "online".into(),
+            Method::OnlineExp { growth } => format!("online_exp{growth}"),
         }
     }
 
@@ -59,7 +69,16 @@ impl Method {
                     residuals: None,
                 })
             }
-            Method::Online => ctx.online(arm, sensor, WeightPolicy::paper(), &FitOptions::default()),
+            Method::Online => {
+                ctx.online(arm, sensor, WeightPolicy::paper(), &FitOptions::default())
+            }
+            Method::OnlineExp { growth } => {
+                let policy = WeightPolicy {
+                    preplan: 1.0,
+                    transition: TransitionWeights::Exponential { growth: *growth },
+                };
+                ctx.online(arm, sensor, policy, &FitOptions::default())
+            }
         }
     }
 }
