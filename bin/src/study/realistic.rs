@@ -97,7 +97,7 @@ pub fn realistic_rig(setup: &StudySetup, seed: u64) -> Result<(StudyArm, ImageSe
         arm.truth_handle(),
         scene_of(setup.truth_arm.clone())?,
         clock,
-        seed ^ 0xca3e_5a,
+        seed ^ 0x00ca_3e5a,
     );
     let tracker = AprilTagTracker::new(AprilTagConfig {
         follow_id: 0,
