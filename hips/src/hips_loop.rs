@@ -16,6 +16,7 @@ use crate::estimate::{static_fit, FitOptions, FitResult, OnlineEstimator, Sample
 use crate::hardware::{Arm, FiducialTracker, StereoCamera};
 use crate::planner::{subdivide, Kinematics, PlannerSettings};
 use crate::target::{Target, TargetEstimate};
+use crate::uncertainty::{predict_target_uncertainty, TargetUncertainty};
 
 /// One stop of the arm: the joints read back at rest and the fiducial pixel in each camera,
 /// `None` where it was not seen.
@@ -92,6 +93,10 @@ pub struct ApproachReport {
     pub samples: [usize; 2],
     /// Whether the stop rule ended the approach before all N steps.
     pub stopped_early: bool,
+    /// Predicted uncertainty of the final target from the final fits' covariance (noise-free
+    /// target pixels; for a frame target, as if its point were triangulated directly). `None`
+    /// when it cannot be computed (e.g. a camera never fitted).
+    pub predicted: Option<TargetUncertainty>,
 }
 
 /// The HIPS loop over one arm, one stereo pair, one tracker and the nominal kinematics.
@@ -257,8 +262,9 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         Ok(fits)
     }
 
-    /// On-Line HIPS approach to `target`: N goals from the standoff to the target estimate;
-    /// at each, move (subdivided), sample where the fiducial is seen, refit eq. 2, re-target.
+    /// On-Line HIPS approach to `target`: move to the start T̂ + d·s (no sample), then N goals
+    /// from the standoff to the target estimate; at each, move (subdivided), sample where the
+    /// fiducial is seen, refit eq. 2, re-target, re-plan the next goal from the new estimate.
     /// Finally re-triangulate and command the IK solution of the final estimate.
     pub fn approach(&mut self, target: &Target) -> Result<ApproachReport> {
         self.settings.planner.validate()?;
@@ -284,6 +290,15 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             .map_err(hw("reading the joints before the approach".to_string()))?;
         let mut estimate = target.resolve([est[0].model(), est[1].model()])?;
         let standoff = planner.standoff(estimate.frame.as_ref())?;
+        // Go to the start of the approach, T̂ + d·s, without sampling.
+        let start = planner.start(&estimate.point, &standoff);
+        let q_start = self.kinematics.inverse(&start, axis.as_ref(), &current)?;
+        for (m, q) in subdivide(&current, &q_start, planner.max_joint_step_rad)?
+            .iter()
+            .enumerate()
+        {
+            current = self.move_to(q, &format!("to the approach start (move {m})"))?;
+        }
         let mut steps = Vec::new();
         let mut got = [0usize; 2];
         let mut stopped_early = false;
@@ -342,7 +357,12 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             current = self.move_to(q, &format!("to the final target (move {m})"))?;
         }
         self.models = Some([est[0].model().clone(), est[1].model().clone()]);
+        let predicted = match (est[0].last_fit(), est[1].last_fit()) {
+            (Some(a), Some(b)) => predict_target_uncertainty(&estimate.point, [a, b], 0.0).ok(),
+            _ => None,
+        };
         Ok(ApproachReport {
+            predicted,
             final_joints: current,
             target: estimate,
             steps,

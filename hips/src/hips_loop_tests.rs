@@ -16,6 +16,9 @@ use crate::hips_loop::{HipsLoop, LoopSettings};
 use crate::planner::Kinematics;
 use crate::target::Target;
 use crate::testutil::{inside, left_truth, right_truth};
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 
 #[derive(Debug, thiserror::Error)]
 #[error("mock hardware: {0}")]
@@ -31,6 +34,9 @@ struct World {
     /// The tracker reports an ambiguity on camera 0 on these observation numbers.
     left_ambiguous: Vec<usize>,
     observations: usize,
+    /// Gaussian pixel noise of the tracker (px) and its generator.
+    noise_px: f64,
+    rng: ChaCha8Rng,
 }
 
 /// True fiducial/tool position of the gantry: 2 % scale and an offset against nominal.
@@ -102,13 +108,19 @@ impl FiducialTracker for MockTracker {
             return Ok(None);
         }
         let p = true_tool(&w.joints);
+        let dq = if w.noise_px > 0.0 {
+            let noise = Normal::new(0.0, w.noise_px).unwrap();
+            Vector2::new(noise.sample(&mut w.rng), noise.sample(&mut w.rng))
+        } else {
+            Vector2::zeros()
+        };
         Ok(self.1[cam]
             .project(&p)
             .ok()
             .filter(inside)
             .map(|q| Detection {
                 id: Some(0),
-                center: q,
+                center: q + dq,
                 corners: None,
                 margin: 50.0,
             }))
@@ -158,6 +170,8 @@ fn world() -> Rc<RefCell<World>> {
         right_blind: Vec::new(),
         left_ambiguous: Vec::new(),
         observations: 0,
+        noise_px: 0.0,
+        rng: ChaCha8Rng::seed_from_u64(5),
     }))
 }
 
@@ -219,6 +233,8 @@ fn loop_puts_the_tool_on_an_image_target_despite_the_kinematic_error() {
         "HIPS error {error} m vs standard {standard_error} m"
     );
     assert!(report.steps.iter().all(|s| s.moves >= 1));
+    let predicted = report.predicted.unwrap();
+    assert!(predicted.precision_rss_mm < 1e-3, "{predicted:?}");
 }
 
 #[test]
@@ -239,4 +255,45 @@ fn hardware_errors_say_what_was_being_done() {
     let mut hips = make_loop(&w);
     let t = Target::Image([Vector2::new(300.0, 200.0), Vector2::new(250.0, 200.0)]);
     assert!(hips.approach(&t).is_err());
+}
+
+#[test]
+fn noisy_loop_beats_the_flight_standard() {
+    let w = world();
+    w.borrow_mut().noise_px = 0.5;
+    let mut hips = make_loop(&w);
+    hips.run_preplan(&preplan_poses()).unwrap();
+    hips.static_fit().unwrap();
+    let target_true = Vector3::new(0.6, -0.06, 0.2);
+    let px = [
+        left_truth().project(&target_true).unwrap(),
+        right_truth().project(&target_true).unwrap(),
+    ];
+    let nominal = Target::Image(px)
+        .resolve([&left_truth(), &right_truth()])
+        .unwrap()
+        .point;
+    let standard_error = (true_tool(&[nominal[0], nominal[1], nominal[2]]) - target_true).norm();
+    let report = hips.approach(&Target::Image(px)).unwrap();
+    assert_eq!(report.samples, [20, 20]);
+    let error = (true_tool(&report.final_joints) - target_true).norm();
+    eprintln!(
+        "noisy loop: HIPS {:.3} mm, flight standard {:.3} mm, predicted σ {:.3} mm",
+        error * 1e3,
+        standard_error * 1e3,
+        report
+            .predicted
+            .as_ref()
+            .map(|p| p.precision_rss_mm)
+            .unwrap_or(f64::NAN)
+    );
+    assert!(
+        error < 0.003 && error < standard_error / 3.0,
+        "HIPS {error} m, standard {standard_error} m"
+    );
+    let p = report.predicted.unwrap();
+    assert!(
+        p.precision_rss_mm > 0.0 && p.precision_rss_mm < 5.0,
+        "{p:?}"
+    );
 }

@@ -9,6 +9,7 @@
 //! Conventions (frames, units, pixels) are in `docs/conventions.md`.
 
 pub mod camera;
+pub mod chain_kinematics;
 pub mod error;
 pub mod estimate;
 pub mod hardware;

@@ -105,3 +105,59 @@ impl Target {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::{left_truth, right_truth};
+
+    fn px(p: &Vector3<f64>) -> StereoPixel {
+        [
+            left_truth().project(p).unwrap(),
+            right_truth().project(p).unwrap(),
+        ]
+    }
+
+    #[test]
+    fn image_target_round_trip() {
+        let (l, r) = (left_truth(), right_truth());
+        let p = Vector3::new(0.55, 0.05, 0.2);
+        let e = Target::Image(px(&p)).resolve([&l, &r]).unwrap();
+        assert!((e.point - p).norm() < 1e-9);
+        assert!((e.image_px[0] - px(&p)[0]).norm() < 1e-6);
+        let bad = Target::Image([Vector2::new(f64::NAN, 0.0), Vector2::zeros()]);
+        assert!(bad.resolve([&l, &r]).is_err());
+    }
+
+    #[test]
+    fn frame_target_from_three_cues() {
+        let (l, r) = (left_truth(), right_truth());
+        // A horizontal board at z = 0.25 m (z down: the normal points down, away from the base).
+        let cues = [
+            Vector3::new(0.50, -0.05, 0.25),
+            Vector3::new(0.60, -0.05, 0.25),
+            Vector3::new(0.50, 0.08, 0.25),
+        ];
+        let t = Target::Frame {
+            cues: cues.iter().map(px).collect(),
+            offsets_m: Vector3::new(0.03, 0.02, -0.01),
+        };
+        let e = t.resolve([&l, &r]).unwrap();
+        let f = e.frame.clone().unwrap();
+        assert!((f.e_n - Vector3::z()).norm() < 1e-8);
+        assert!((f.e_t - Vector3::x()).norm() < 1e-8);
+        // ê_s = ê_n × ê_t = z × x = y.
+        let expect = cues[0] + Vector3::new(0.03, 0.02, -0.01);
+        assert!((e.point - expect).norm() < 1e-8, "{:?}", e.point);
+        assert!((e.image_px[1] - px(&expect)[1]).norm() < 1e-5);
+        let collinear = Target::Frame {
+            cues: [0.0, 0.05, 0.1]
+                .iter()
+                .map(|d| px(&Vector3::new(0.5 + d, 0.0, 0.25)))
+                .collect(),
+            offsets_m: Vector3::zeros(),
+        };
+        let err = collinear.resolve([&l, &r]).unwrap_err().to_string();
+        assert!(err.contains("collinear"), "{err}");
+    }
+}

@@ -154,6 +154,11 @@ mod monte_carlo {
             a + (p - mean) * (p - mean).transpose()
         }) / (runs - 1) as f64;
         let ratio = (observed.trace() / predicted.trace()).sqrt();
+        eprintln!(
+            "target σ observed {:.3} mm, predicted {:.3} mm, ratio {ratio:.3}",
+            observed.trace().sqrt() * 1e3,
+            predicted.trace().sqrt() * 1e3
+        );
         assert!(
             (0.7..1.4).contains(&ratio),
             "observed/predicted σ = {ratio}"

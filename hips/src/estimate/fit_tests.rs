@@ -82,6 +82,7 @@ fn noisy_fit_is_within_its_predicted_covariance() {
         sigma_ratio.push(stats.sigma_px / 0.5);
     }
     let frac = inside2 as f64 / total as f64;
+    eprintln!("coverage |Δx|/σ < 2: {frac:.3} of {total}");
     assert!((0.88..=0.99).contains(&frac), "coverage {frac}");
     let mean_ratio = sigma_ratio.iter().sum::<f64>() / sigma_ratio.len() as f64;
     assert!((0.9..1.1).contains(&mean_ratio), "σ̂/σ {mean_ratio}");

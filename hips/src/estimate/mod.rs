@@ -1,9 +1,11 @@
 //! Estimation of the HIPS camera models (paper §2): Static HIPS (eq. 1), On-Line HIPS
-//! (eq. 2), the linear DLT start, weights, robust losses.
+//! (eq. 2), the linear DLT start, weights, robust losses, and the joint kinematics-and-cameras
+//! ("bundle") fit that goes beyond the paper.
 //!
 //! All points are in the world (arm base) frame in metres; pixels follow
 //! `docs/conventions.md`.
 
+pub mod bundle;
 pub mod dlt;
 pub mod model_params;
 pub mod online;
@@ -16,6 +18,7 @@ pub mod weights;
 #[cfg(test)]
 mod fit_tests;
 
+pub use bundle::{bundle_fit, BundleOptions, BundleResult, KinematicSelection};
 pub use dlt::{cahv_from_projection, dlt_cahv, dlt_projection_matrix};
 pub use online::OnlineEstimator;
 pub use problem::{LmSettings, ParamModel};
