@@ -203,6 +203,13 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for BundleProblem<'_> {
     }
 }
 
+/// The camera values followed by `n` zeros (the kinematic corrections' start).
+fn padded(x0: &[f64], n: usize) -> DVector<f64> {
+    let mut v = x0.to_vec();
+    v.resize(x0.len() + n, 0.0);
+    DVector::from_vec(v)
+}
+
 /// Column-scaled singular values (min, max) and the V row of the weakest direction.
 fn scaled_svd(j: &DMatrix<f64>) -> (f64, f64, DVector<f64>) {
     let mut js = j.clone();
@@ -268,12 +275,7 @@ pub fn bundle_fit(
         models,
         kin_idx: (0..n_kin).collect(),
         n_cam,
-        x: DVector::from_vec(
-            x0.iter()
-                .copied()
-                .chain(std::iter::repeat(0.0).take(n_kin))
-                .collect(),
-        ),
+        x: padded(&x0, n_kin),
         valid: true,
     };
     let (_, j_all) = problem.evaluate(true)?;
@@ -329,12 +331,7 @@ pub fn bundle_fit(
         });
     }
     problem.kin_idx = kin_idx.clone();
-    problem.x = DVector::from_vec(
-        x0.iter()
-            .copied()
-            .chain(std::iter::repeat(0.0).take(kin_idx.len()))
-            .collect(),
-    );
+    problem.x = padded(&x0, kin_idx.len());
     let lm = LevenbergMarquardt::new()
         .with_ftol(options.lm.ftol)
         .with_xtol(options.lm.xtol)
