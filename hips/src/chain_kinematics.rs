@@ -52,3 +52,25 @@ impl Kinematics for ChainKinematics {
         Ok(self.chain.solve_ik(target_m, seed, &opts)?.q)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_arm_reaches_a_target_with_its_tool_pitch() {
+        let k = ChainKinematics::new(
+            Chain::paper_arm(),
+            IkOptions::tool_pitch(std::f64::consts::FRAC_PI_4),
+        );
+        assert_eq!(k.dof(), 4);
+        let t = Vector3::new(0.5, 0.1, 0.2);
+        let q = k.inverse(&t, None, &[0.0, 0.3, 0.3, 0.3]).unwrap();
+        assert!((k.chain.tool_position(&q).unwrap() - t).norm() < 1e-6);
+        assert!((k.chain.tool_pitch(&q).unwrap() - std::f64::consts::FRAC_PI_4).abs() < 1e-6);
+        assert!((k.fiducial_position(&q).unwrap() - t).norm() < 1e-6);
+        let bad = Vector3::new(f64::NAN, 0.0, 1.0);
+        assert!(k.inverse(&t, Some(&bad), &q).is_err());
+        assert!(k.inverse(&Vector3::new(3.0, 0.0, 0.0), None, &q).is_err());
+    }
+}

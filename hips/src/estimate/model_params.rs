@@ -29,4 +29,9 @@ impl ParamModel for ModelParams {
     ) -> Result<(Vector2<f64>, DMatrix<f64>)> {
         self.project_with_jacobian(p)
     }
+
+    fn project_points(&self, points: &[Vector3<f64>]) -> Vec<Result<Vector2<f64>>> {
+        let m = self.model();
+        points.iter().map(|p| m.project(p)).collect()
+    }
 }

@@ -24,6 +24,13 @@ pub trait ParamModel {
     /// Pixel (px) of a world point (m) and ∂q/∂x (2 × param_count).
     fn project_with_param_jacobian(&self, p: &Vector3<f64>)
         -> Result<(Vector2<f64>, DMatrix<f64>)>;
+    /// Pixels (px) of many world points (m) at the current values, without Jacobians.
+    fn project_points(&self, points: &[Vector3<f64>]) -> Vec<Result<Vector2<f64>>> {
+        points
+            .iter()
+            .map(|p| self.project_with_param_jacobian(p).map(|(q, _)| q))
+            .collect()
+    }
 }
 
 /// Residual (px) given to a sample whose point does not project at a trial step: large, so
@@ -46,9 +53,9 @@ pub struct LmSettings {
 impl Default for LmSettings {
     fn default() -> Self {
         Self {
-            ftol: 1e-14,
-            xtol: 1e-14,
-            gtol: 1e-14,
+            ftol: 1e-12,
+            xtol: 1e-12,
+            gtol: 1e-12,
             patience: 100,
         }
     }
@@ -58,6 +65,7 @@ impl Default for LmSettings {
 struct CameraProblem<'a, P: ParamModel> {
     model: P,
     samples: &'a [Sample],
+    points: Vec<Vector3<f64>>,
     sqrt_w: Vec<f64>,
     x: DVector<f64>,
     valid: bool,
@@ -79,22 +87,22 @@ impl<P: ParamModel> LeastSquaresProblem<f64, Dyn, Dyn> for CameraProblem<'_, P> 
 
     fn residuals(&self) -> Option<DVector<f64>> {
         let mut r = DVector::zeros(2 * self.samples.len());
+        let projected = if self.valid {
+            self.model.project_points(&self.points)
+        } else {
+            Vec::new()
+        };
         for (i, s) in self.samples.iter().enumerate() {
             let w = self.sqrt_w[i];
             if w == 0.0 {
                 continue;
             }
-            let q = if self.valid {
-                self.model.project_with_param_jacobian(&s.point).ok()
-            } else {
-                None
-            };
-            match q {
-                Some((q, _)) => {
+            match projected.get(i) {
+                Some(Ok(q)) => {
                     r[2 * i] = w * (q[0] - s.pixel[0]);
                     r[2 * i + 1] = w * (q[1] - s.pixel[1]);
                 }
-                None => {
+                _ => {
                     r[2 * i] = w * NO_PROJECTION_PENALTY_PX;
                     r[2 * i + 1] = w * NO_PROJECTION_PENALTY_PX;
                 }
@@ -186,6 +194,7 @@ pub fn solve<P: ParamModel>(
     let problem = CameraProblem {
         model,
         samples,
+        points: samples.iter().map(|s| s.point).collect(),
         sqrt_w: weights.iter().map(|w| w.max(0.0).sqrt()).collect(),
         x: x.clone(),
         valid: true,
