@@ -10,6 +10,7 @@
 
 pub mod backlash;
 pub mod camera;
+pub mod chain_kinematics;
 pub mod dataset;
 pub mod error;
 pub mod estimate;
