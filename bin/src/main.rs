@@ -2,8 +2,8 @@
 
 use clap::{Parser, Subcommand};
 
+mod app;
 mod cmd;
-#[allow(dead_code)] // used by calibrate/move/demo, which land next
 mod rig;
 mod study;
 
@@ -27,6 +27,8 @@ enum Command {
     Detect(cmd::detect::DetectArgs),
     /// Run the paper's simulation study on simulated hardware (Table 2, Figs. 5 and 9).
     SimStudy(cmd::sim_study::Args),
+    /// Run the whole HIPS method on the simulated mock rig (no hardware needed).
+    Demo(cmd::demo::Args),
 }
 
 fn init_logging(verbose: u8) {
@@ -51,6 +53,7 @@ fn main() -> std::process::ExitCode {
         Command::Model(args) => cmd::model::run(args),
         Command::Detect(a) => cmd::detect::run(a),
         Command::SimStudy(args) => cmd::sim_study::run(args),
+        Command::Demo(args) => cmd::demo::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -1,4 +1,5 @@
 //! One module per subcommand.
-pub mod model;
+pub mod demo;
 pub mod detect;
+pub mod model;
 pub mod sim_study;

@@ -1,0 +1,4 @@
+//! Application pieces shared by the commands that drive a rig: building the mock rig from a
+//! rig file and running the HIPS method on it while recording every sample.
+pub mod mock_rig;
+pub mod session;

@@ -1,0 +1,48 @@
+//! `hips demo` end to end on the built-in mock rig with the oracle sensor (fast).
+
+use std::process::Command;
+
+#[test]
+fn demo_oracle_places_the_tool_and_writes_the_run_folder() {
+    let dir = std::env::temp_dir().join(format!("hips-demo-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let json = dir.join("out.json");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_hips"))
+        .args(["demo", "--oracle", "--out"])
+        .arg(dir.join("run"))
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "hips demo failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let get = |k: &str| doc[k].as_f64().unwrap_or(f64::NAN);
+    let final_mm = get("final_error_mm");
+    let standard_mm = get("flight_standard_error_mm");
+    // Measured: on-line 4.5 mm, flight standard 18.3 mm (seed 1, 0.25° backlash, drift).
+    assert!(
+        final_mm.is_finite() && final_mm < 8.0,
+        "final error {final_mm} mm"
+    );
+    assert!(
+        final_mm < standard_mm,
+        "HIPS {final_mm} mm vs standard {standard_mm} mm"
+    );
+    assert_eq!(get("preplan_samples"), 40.0);
+    assert!(get("predicted_sigma_mm").is_finite());
+    let samples = std::fs::read_to_string(dir.join("run/samples.jsonl")).unwrap();
+    let lines = samples.lines().count();
+    assert_eq!(lines, 40 + 20, "one record per captured sample");
+    for f in ["static-left.cahvor", "online-right.cahvor", "summary.json"] {
+        assert!(dir.join("run").join(f).is_file(), "{f} missing");
+    }
+    let text = std::fs::read_to_string(dir.join("run/online-left.cahvor")).unwrap();
+    assert!(text.contains("C ="), "not a model file: {text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
