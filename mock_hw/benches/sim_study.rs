@@ -15,12 +15,8 @@ fn study(c: &mut Criterion) {
     group.bench_function("paper_variant_one_seed", |b| {
         b.iter(|| {
             let setup = StudySetup::new(Variant::Paper, 1).unwrap();
-            let mut arm = SimArm::new(
-                setup.truth_arm.clone(),
-                setup.arm.clone(),
-                SimClock::new(),
-            )
-            .unwrap();
+            let mut arm =
+                SimArm::new(setup.truth_arm.clone(), setup.arm.clone(), SimClock::new()).unwrap();
             let mut oracle =
                 OracleStereo::new(setup.truth_cameras.clone(), setup.sigma_px, 1).unwrap();
             run_study(&setup, 1, &mut arm, &mut oracle, &RunOptions::default()).unwrap()
@@ -48,7 +44,9 @@ fn render(c: &mut Criterion) {
     };
     let mut renderer = Renderer::new(setup.truth_cameras[0].clone(), RenderSettings::default());
     renderer.render(&scene); // builds the ray cache once
-    c.bench_function("render_640x480_tag_frame", |b| b.iter(|| renderer.render(&scene)));
+    c.bench_function("render_640x480_tag_frame", |b| {
+        b.iter(|| renderer.render(&scene))
+    });
 }
 
 criterion_group!(benches, study, render);

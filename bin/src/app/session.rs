@@ -181,7 +181,7 @@ impl<'a> Session<'a> {
             OnlineEstimator::new(
                 samples[0].clone(),
                 static_models[0].clone(),
-                policy.clone(),
+                policy,
                 fit_options.clone(),
             )?,
             OnlineEstimator::new(

@@ -71,11 +71,8 @@ fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
     };
     let report = match variant {
         Variant::Paper | Variant::Drift => {
-            let mut arm: StudyArm = SimArm::new(
-                setup.truth_arm.clone(),
-                setup.arm.clone(),
-                SimClock::new(),
-            )?;
+            let mut arm: StudyArm =
+                SimArm::new(setup.truth_arm.clone(), setup.arm.clone(), SimClock::new())?;
             let mut oracle = OracleStereo::new(setup.truth_cameras.clone(), setup.sigma_px, seed)?;
             run_study(&setup, seed, &mut arm, &mut oracle, &options)?
         }

@@ -54,7 +54,9 @@ pub fn errors_per_target(path: &Path, title: &str, series: &[(String, Vec<f64>)]
             .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
             .map_err(plot_err(name))?
             .label(name.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
         chart
             .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled())))
             .map_err(plot_err(name))?;
@@ -97,12 +99,18 @@ pub fn newest_residuals(path: &Path, title: &str, series: &[(String, Vec<f64>)])
         .map_err(plot_err("mesh"))?;
     for (k, (name, r)) in series.iter().enumerate() {
         let color = PALETTE[k % PALETTE.len()];
-        let pts: Vec<(f64, f64)> = r.iter().enumerate().map(|(i, e)| ((i + 1) as f64, *e)).collect();
+        let pts: Vec<(f64, f64)> = r
+            .iter()
+            .enumerate()
+            .map(|(i, e)| ((i + 1) as f64, *e))
+            .collect();
         chart
             .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
             .map_err(plot_err(name))?
             .label(name.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
         chart
             .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled())))
             .map_err(plot_err(name))?;

@@ -85,11 +85,7 @@ fn scene_of(truth: PaperArm) -> Result<SceneFn, MockError> {
 /// The realistic rig: the simulated arm of `setup` and the image sensor following it.
 pub fn realistic_rig(setup: &StudySetup, seed: u64) -> Result<(StudyArm, ImageSensor), MockError> {
     let clock = SimClock::new();
-    let arm = SimArm::new(
-        setup.truth_arm.clone(),
-        setup.arm.clone(),
-        clock.clone(),
-    )?;
+    let arm = SimArm::new(setup.truth_arm.clone(), setup.arm.clone(), clock.clone())?;
     let settings = RenderSettings::default();
     let renderers = [
         Renderer::new(setup.truth_cameras[0].clone(), settings),
@@ -101,7 +97,7 @@ pub fn realistic_rig(setup: &StudySetup, seed: u64) -> Result<(StudyArm, ImageSe
         arm.truth_handle(),
         scene_of(setup.truth_arm.clone())?,
         clock,
-        seed ^ 0xca3e_5a,
+        seed ^ 0x00ca_3e5a,
     );
     let tracker = AprilTagTracker::new(AprilTagConfig {
         follow_id: 0,

@@ -80,7 +80,12 @@ pub fn summary_over_seeds(reports: &[StudyReport]) -> BTreeMap<String, [f64; 4]>
 pub fn summary_table(reports: &[StudyReport]) -> String {
     let mut s = String::new();
     let seeds: Vec<String> = reports.iter().map(|r| r.seed.to_string()).collect();
-    let _ = writeln!(s, "mean over {} seeds ({}):", reports.len(), seeds.join(", "));
+    let _ = writeln!(
+        s,
+        "mean over {} seeds ({}):",
+        reports.len(),
+        seeds.join(", ")
+    );
     let _ = writeln!(
         s,
         "{:<18} {:>10} {:>9} {:>9} {:>12}",

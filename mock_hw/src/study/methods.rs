@@ -59,7 +59,9 @@ impl Method {
                     residuals: None,
                 })
             }
-            Method::Online => ctx.online(arm, sensor, WeightPolicy::paper(), &FitOptions::default()),
+            Method::Online => {
+                ctx.online(arm, sensor, WeightPolicy::paper(), &FitOptions::default())
+            }
         }
     }
 }

@@ -125,7 +125,9 @@ impl PaperArm {
         let q3 = s3.atan2(c3);
         let q2 = hw.atan2(rw) - (l2 * s3).atan2(l1 + l2 * c3);
         let q4 = tool_pitch_rad - q2 - q3;
-        let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        let wrap = |a: f64| {
+            (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+        };
         Ok([wrap(q1), wrap(q2), wrap(q3), wrap(q4)])
     }
 }
@@ -153,7 +155,12 @@ mod tests {
         let p = a.fk(&[0.0, 0.0, 0.0, 0.0]).unwrap();
         assert!((p - Vector3::new(0.75, 0.0, 0.0)).norm() < 1e-15);
         let p = a
-            .fk(&[std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2, 0.0, 0.0])
+            .fk(&[
+                std::f64::consts::FRAC_PI_2,
+                std::f64::consts::FRAC_PI_2,
+                0.0,
+                0.0,
+            ])
             .unwrap();
         assert!((p - Vector3::new(0.0, 0.0, 0.75)).norm() < 1e-12);
         assert!(a.ik(&Vector3::new(1.0, 0.0, 0.0), 0.0, true).is_err());

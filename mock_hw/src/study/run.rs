@@ -13,8 +13,8 @@ use nalgebra::{Vector2, Vector3};
 use serde::Serialize;
 
 use super::methods::Method;
-use super::preplan::{generate_preplan, PreplanOptions};
 use super::paper_arm::PaperArm;
+use super::preplan::{generate_preplan, PreplanOptions};
 use super::setup::StudySetup;
 use super::stats::ErrorStats;
 use super::targets::paper_target_grid;
@@ -305,9 +305,8 @@ pub fn run_study<S: FiducialSensor>(
         .collect();
     let mut trace = None;
     for (grid_index, target) in &targets {
-        let cue_px = project_pair(&setup.truth_cameras, target, -1e9).ok_or_else(|| {
-            MockError::Config(format!("target {grid_index} does not project"))
-        })?;
+        let cue_px = project_pair(&setup.truth_cameras, target, -1e9)
+            .ok_or_else(|| MockError::Config(format!("target {grid_index} does not project")))?;
         for (method, outcome) in options.methods.iter().zip(methods.iter_mut()) {
             let ctx = MethodContext {
                 setup,
@@ -418,7 +417,10 @@ impl MethodContext<'_> {
         ];
         let models = |e: &[OnlineEstimator; 2]| [e[0].model().clone(), e[1].model().clone()];
         let offset = setup.approach_offset();
-        let t0 = triangulate_pixel([&self.static_models[0], &self.static_models[1]], self.cue_px)?;
+        let t0 = triangulate_pixel(
+            [&self.static_models[0], &self.static_models[1]],
+            self.cue_px,
+        )?;
         let q0 = study_ik(setup, &setup.nominal_arm, &(t0 + offset))?;
         arm.move_to(&q0, MOVE_TIMEOUT)?;
         let m = setup.transition_steps;

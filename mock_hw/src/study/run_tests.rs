@@ -22,7 +22,11 @@ fn run(variant: Variant, grid: Vec<usize>, methods: Vec<Method>) -> StudyReport 
 #[test]
 fn paper_ordering_standard_static_online() {
     // Four mid-workspace targets: both z levels, two ranges.
-    let r = run(Variant::Paper, vec![22, 23, 32, 33], Method::paper_methods());
+    let r = run(
+        Variant::Paper,
+        vec![22, 23, 32, 33],
+        Method::paper_methods(),
+    );
     assert_eq!(r.targets.len(), 4);
     assert_eq!(r.preplan.poses, 40);
     assert_eq!(r.preplan.observed, 40);

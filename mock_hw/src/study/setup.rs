@@ -88,7 +88,7 @@ impl StudySetup {
         let n = 4;
         let mut arm = SimArmConfig::ideal(n);
         arm.limits_rad = nominal_arm.limits_rad();
-        arm.seed = seed ^ 0x5eed_a77;
+        arm.seed = seed ^ 0x05ee_da77;
         // Start folded up, in front of the cameras.
         arm.start_rad = vec![0.0, -0.3, 1.2, 0.3];
         if variant == Variant::Realistic {
