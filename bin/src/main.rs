@@ -2,8 +2,8 @@
 
 use clap::{Parser, Subcommand};
 
+mod app;
 mod cmd;
-#[allow(dead_code)] // used by calibrate/move/demo, which land next
 mod rig;
 mod study;
 
@@ -33,6 +33,8 @@ enum Command {
     MockServo(cmd::mock_servo::MockServoArgs),
     /// Stereo USB cameras: list them, capture a pair, record pairs for replay.
     Camera(cmd::camera::CameraArgs),
+    /// Run the whole HIPS method on the simulated mock rig (no hardware needed).
+    Demo(cmd::demo::Args),
 }
 
 fn init_logging(verbose: u8) {
@@ -60,6 +62,7 @@ fn main() -> std::process::ExitCode {
         Command::Servo(args) => cmd::servo::run(args),
         Command::MockServo(args) => cmd::mock_servo::run(args),
         Command::Camera(args) => cmd::camera::run(args),
+        Command::Demo(args) => cmd::demo::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

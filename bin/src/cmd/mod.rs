@@ -1,5 +1,6 @@
 //! One module per subcommand.
 pub mod camera;
+pub mod demo;
 pub mod detect;
 pub mod ids;
 pub mod mock_servo;
