@@ -240,7 +240,11 @@ mod tests {
             goal_rad: vec![0.1, 0.2],
             joints_rad: vec![0.1001, 0.1999],
             left_px: Some([100.25, 200.5]),
-            right_px: if i.is_multiple_of(2) { None } else { Some([1.0, 2.0]) },
+            right_px: if i.is_multiple_of(2) {
+                None
+            } else {
+                Some([1.0, 2.0])
+            },
             time_s: i as f64 * 0.5,
             note: String::new(),
         }
