@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 mod app;
 mod cmd;
+mod plot;
 mod rig;
 mod study;
 
