@@ -30,6 +30,42 @@ pub struct Observation {
     pub misses: [Option<String>; 2],
 }
 
+/// Which stop of the arm an [`ObservationEvent`] reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EventKind {
+    /// Preplan pose `index` (0-based, in the order of the pose list).
+    Preplan {
+        /// Index of the pose in the preplan list.
+        index: usize,
+    },
+    /// Approach step `step` (1 … N) of an On-Line approach.
+    Transition {
+        /// Step number j.
+        step: usize,
+    },
+}
+
+/// One observation as it happens, handed to the loop's observer before the loop uses it.
+#[derive(Debug, Clone, Copy)]
+pub struct ObservationEvent<'a> {
+    /// Which stop this is.
+    pub kind: EventKind,
+    /// The joint goal commanded for this stop (rad).
+    pub goal_rad: &'a [f64],
+    /// What was observed there (joints read back, pixels).
+    pub observation: &'a Observation,
+}
+
+/// The error an observer returns to stop the loop (e.g. the dataset cannot be written, or the
+/// user pressed Ctrl-C).
+pub type ObserverError = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+/// A callback told about every preplan and transition observation as soon as it is made
+/// (e.g. to append it to a flushed dataset). An error stops the loop with
+/// [`HipsError::Hardware`] naming the stop.
+pub type Observer =
+    Box<dyn FnMut(&ObservationEvent<'_>) -> std::result::Result<(), ObserverError> + Send>;
+
 /// Settings of the loop.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoopSettings {
@@ -115,6 +151,7 @@ pub struct HipsLoop<A, C, T, K> {
     models: Option<[CameraModel; 2]>,
     preplan: Vec<Observation>,
     fits: Option<[FitResult; 2]>,
+    observer: Option<Observer>,
 }
 
 fn hw<E: std::error::Error + Send + Sync + 'static>(what: String) -> impl FnOnce(E) -> HipsError {
@@ -137,7 +174,41 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             models: None,
             preplan: Vec::new(),
             fits: None,
+            observer: None,
         }
+    }
+
+    /// Report every preplan and transition observation to `observer` as it is made, before
+    /// the loop goes on. Replaces any earlier observer.
+    pub fn set_observer(&mut self, observer: Observer) {
+        self.observer = Some(observer);
+    }
+
+    /// Remove the observer.
+    pub fn clear_observer(&mut self) {
+        self.observer = None;
+    }
+
+    fn notify(&mut self, kind: EventKind, goal: &[f64], obs: &Observation) -> Result<()> {
+        if let Some(f) = self.observer.as_mut() {
+            let event = ObservationEvent {
+                kind,
+                goal_rad: goal,
+                observation: obs,
+            };
+            f(&event).map_err(|source| HipsError::Hardware {
+                what: match kind {
+                    EventKind::Preplan { index } => {
+                        format!("recording the observation at preplan pose {index}")
+                    }
+                    EventKind::Transition { step } => {
+                        format!("recording the observation at approach step {step}")
+                    }
+                },
+                source,
+            })?;
+        }
+        Ok(())
     }
 
     /// Nominal models `[left, right]`: used to predict the fiducial and to start the fit.
@@ -217,11 +288,34 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
     /// Run the preplanned trajectory: move to each pose, read the joints back, observe.
     /// Returns all observations (also kept for [`HipsLoop::static_fit`]).
     pub fn run_preplan(&mut self, poses: &[Vec<f64>]) -> Result<Vec<Observation>> {
-        self.preplan.clear();
-        for (i, pose) in poses.iter().enumerate() {
+        self.resume_preplan(poses, Vec::new())
+    }
+
+    /// Go on with a preplan of which the first `done.len()` poses were already observed (e.g.
+    /// read back from a dataset after an interruption): keep `done`, then move to and observe
+    /// `poses[done.len()..]`, reporting each to the observer with its index in `poses`.
+    /// Returns all observations, `done` first.
+    pub fn resume_preplan(
+        &mut self,
+        poses: &[Vec<f64>],
+        done: Vec<Observation>,
+    ) -> Result<Vec<Observation>> {
+        if done.len() > poses.len() {
+            return Err(HipsError::InvalidSetting {
+                what: "preplan resume".into(),
+                reason: format!(
+                    "{} poses already observed but the preplan has only {}",
+                    done.len(),
+                    poses.len()
+                ),
+            });
+        }
+        self.preplan = done;
+        for (i, pose) in poses.iter().enumerate().skip(self.preplan.len()) {
             let what = format!("to preplan pose {i}");
             let joints = self.move_to(pose, &what)?;
             let obs = self.observe(joints, &what)?;
+            self.notify(EventKind::Preplan { index: i }, pose, &obs)?;
             self.preplan.push(obs);
         }
         Ok(self.preplan.clone())
@@ -310,6 +404,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
                 current = self.move_to(q, &format!("on approach step {j} (move {m})"))?;
             }
             let obs = self.observe(current.clone(), &format!("at approach step {j}"))?;
+            self.notify(EventKind::Transition { step: j }, &q_goal, &obs)?;
             let p = self.kinematics.fiducial_position(&obs.joints)?;
             let mut sampled = [false; 2];
             let mut newest = [None, None];

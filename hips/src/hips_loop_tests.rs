@@ -297,3 +297,80 @@ fn noisy_loop_beats_the_flight_standard() {
         "{p:?}"
     );
 }
+
+#[test]
+fn observer_sees_every_observation_as_it_happens_and_can_stop_the_loop() {
+    use crate::hips_loop::EventKind;
+    use std::sync::{Arc, Mutex};
+
+    let w = world();
+    let mut hips = make_loop(&w);
+    let seen: Arc<Mutex<Vec<(EventKind, Vec<f64>, bool)>>> = Arc::default();
+    let log = seen.clone();
+    hips.set_observer(Box::new(move |e| {
+        let mut log = log.lock().unwrap();
+        log.push((
+            e.kind,
+            e.goal_rad.to_vec(),
+            e.observation.pixels.iter().all(|p| p.is_some()),
+        ));
+        // Stop (like a dataset write error or Ctrl-C) after the 7th preplan observation.
+        if log.len() == 7 {
+            return Err("disk full".into());
+        }
+        Ok(())
+    }));
+    let poses = preplan_poses();
+    let e = hips.run_preplan(&poses).unwrap_err();
+    match &e {
+        HipsError::Hardware { what, source } => {
+            assert!(what.contains("preplan pose 6"), "{what}");
+            assert_eq!(source.to_string(), "disk full");
+        }
+        other => panic!("unexpected {other}"),
+    }
+    {
+        let log = seen.lock().unwrap();
+        assert_eq!(log.len(), 7);
+        for (i, (kind, goal, both)) in log.iter().enumerate() {
+            assert_eq!(*kind, EventKind::Preplan { index: i });
+            assert_eq!(goal, &poses[i]);
+            assert!(both);
+        }
+    }
+    // Resume from the 6 observations that the loop had kept before the failed one: the
+    // observer hears only the remaining poses, with their indices in the full list.
+    let done: Vec<_> = hips.preplan()[..6].to_vec();
+    seen.lock().unwrap().clear();
+    let log = seen.clone();
+    hips.set_observer(Box::new(move |e| {
+        log.lock()
+            .unwrap()
+            .push((e.kind, e.goal_rad.to_vec(), true));
+        Ok(())
+    }));
+    let all = hips.resume_preplan(&poses, done).unwrap();
+    assert_eq!(all.len(), poses.len());
+    {
+        let log = seen.lock().unwrap();
+        assert_eq!(log.len(), poses.len() - 6);
+        assert_eq!(log[0].0, EventKind::Preplan { index: 6 });
+        assert_eq!(log.last().unwrap().0, EventKind::Preplan { index: 39 });
+    }
+    assert!(hips.resume_preplan(&poses[..3], all.clone()).is_err());
+
+    // Transition observations are reported with their step numbers.
+    hips.static_fit().unwrap();
+    seen.lock().unwrap().clear();
+    let target = Vector3::new(0.55, 0.03, 0.22);
+    let px = [
+        left_truth().project(&target).unwrap(),
+        right_truth().project(&target).unwrap(),
+    ];
+    let report = hips.approach(&Target::Image(px)).unwrap();
+    let log = seen.lock().unwrap();
+    assert_eq!(log.len(), report.steps.len());
+    for (k, (kind, _, _)) in log.iter().enumerate() {
+        assert_eq!(*kind, EventKind::Transition { step: k + 1 });
+    }
+}

@@ -11,6 +11,7 @@
 pub mod backlash;
 pub mod camera;
 pub mod chain_kinematics;
+pub mod coverage;
 pub mod dataset;
 pub mod error;
 pub mod estimate;
@@ -18,6 +19,7 @@ pub mod hardware;
 pub mod hips_loop;
 pub mod kinematics;
 pub mod planner;
+pub mod preplan;
 pub mod target;
 pub mod target_frame;
 pub mod uncertainty;

@@ -4,15 +4,14 @@
 pub mod cameras;
 pub mod methods;
 pub mod paper_arm;
-pub mod preplan;
 pub mod run;
 pub mod setup;
 pub mod stats;
 pub mod targets;
 
+pub use hips::preplan::{generate_preplan, PreplanOptions, PreplanPose};
 pub use methods::Method;
 pub use paper_arm::PaperArm;
-pub use preplan::{generate_preplan, PreplanOptions, PreplanPose};
 pub use run::{
     run_study, FiducialSensor, MethodOutcome, ResidualTrace, RunOptions, StereoPx, StudyArm,
     StudyReport,

@@ -14,7 +14,6 @@ use serde::Serialize;
 
 use super::methods::Method;
 use super::paper_arm::PaperArm;
-use super::preplan::{generate_preplan, PreplanOptions};
 use super::setup::StudySetup;
 use super::stats::ErrorStats;
 use super::targets::paper_target_grid;
@@ -22,6 +21,7 @@ use crate::error::MockError;
 use crate::oracle::{inside_image, OracleStereo};
 use crate::render::RayModel;
 use crate::sim_arm::SimArm;
+use hips::preplan::{generate_preplan, PreplanOptions};
 
 /// Stereo pixels (left, right) of one point.
 pub type StereoPx = [Vector2<f64>; 2];

@@ -1,4 +1,4 @@
-//! The preplan generator: chooses the poses of the preplanned trajectory without looking at any
+//! The preplan generator (paper §2.2, the preplanned trajectory): chooses the poses of the preplanned trajectory without looking at any
 //! target, only at the arm's joint space, its reach, and whether the fiducial is visible in both
 //! images.
 //!
@@ -17,7 +17,7 @@
 
 use nalgebra::{DVector, Vector2};
 
-use crate::error::MockError;
+use crate::error::{HipsError, Result};
 
 /// The first primes, one Halton base per joint.
 const PRIMES: [u32; 10] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29];
@@ -66,16 +66,16 @@ pub fn generate_preplan<F>(
     options: &PreplanOptions,
     image_size: (u32, u32),
     mut feature: F,
-) -> Result<Vec<PreplanPose>, MockError>
+) -> Result<Vec<PreplanPose>>
 where
     F: FnMut(&[f64]) -> Option<[Vector2<f64>; 2]>,
 {
     let n = options.limits_rad.len();
     if n == 0 || n > PRIMES.len() {
-        return Err(MockError::Config(format!(
-            "preplan: {n} joints (1..={} supported)",
-            PRIMES.len()
-        )));
+        return Err(HipsError::InvalidSetting {
+            what: "preplan".into(),
+            reason: format!("{n} joints (1..={} supported)", PRIMES.len()),
+        });
     }
     let scale = f64::from(image_size.0.max(1));
     let mut poses = Vec::new();
@@ -105,12 +105,14 @@ where
         }
     }
     if poses.len() < options.poses {
-        return Err(MockError::Config(format!(
-            "preplan: only {} of {} Halton candidates are reachable and visible, {} needed",
-            poses.len(),
-            options.candidates,
-            options.poses
-        )));
+        return Err(HipsError::DegenerateData {
+            reason: format!(
+                "preplan: only {} of {} Halton candidates are reachable and visible, {} needed",
+                poses.len(),
+                options.candidates,
+                options.poses
+            ),
+        });
     }
     let mean = feats
         .iter()
@@ -199,6 +201,6 @@ mod tests {
     #[test]
     fn too_few_visible_is_an_error() {
         let r = generate_preplan(&options(40), (640, 480), |_| None);
-        assert!(matches!(r, Err(MockError::Config(_))));
+        assert!(matches!(r, Err(HipsError::DegenerateData { .. })));
     }
 }
