@@ -35,6 +35,10 @@ enum Command {
     Camera(cmd::camera::CameraArgs),
     /// Run the whole HIPS method on the simulated mock rig (no hardware needed).
     Demo(cmd::demo::Args),
+    /// Calibrate a rig's cameras (Static HIPS): preplan, capture, fit, report.
+    Calibrate(cmd::calibrate::Args),
+    /// Refit camera models offline from a recorded dataset with other settings.
+    Refit(cmd::refit::Args),
 }
 
 fn init_logging(verbose: u8) {
@@ -63,6 +67,8 @@ fn main() -> std::process::ExitCode {
         Command::MockServo(args) => cmd::mock_servo::run(args),
         Command::Camera(args) => cmd::camera::run(args),
         Command::Demo(args) => cmd::demo::run(args),
+        Command::Calibrate(args) => cmd::calibrate::run(args),
+        Command::Refit(args) => cmd::refit::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -8,17 +8,19 @@ use anyhow::{bail, Context, Result};
 use clap::Args as ClapArgs;
 use hips::camera::ModelFile;
 use hips::dataset::DatasetWriter;
-use hips::estimate::{FitOptions, TransitionWeights, WeightPolicy};
+use hips::planner::Kinematics;
 use indicatif::{ProgressBar, ProgressStyle};
 use mock_hw::oracle::inside_image;
 use mock_hw::render::RayModel;
 use mock_hw::study::paper_target_grid;
-use mock_hw::study::run::study_ik;
 use serde_json::json;
 
-use crate::app::mock_rig::{build_hardware, default_mock_rig, setup_from_rig};
-use crate::app::session::{Session, SessionResult};
-use crate::rig::{self, LoadedRig};
+use crate::app::fit_report::residual_plot;
+use crate::app::hardware::{open_rig, OpenOptions, RigCameras};
+use crate::app::mock_rig::default_mock_rig;
+use crate::app::plan::{make_plan, plan_settings};
+use crate::app::session::{recording_observer, run_demo, RecordState, SessionResult};
+use crate::rig::{self, ArmDriver, CameraDriver, LoadedRig};
 
 /// Run the HIPS method end to end on the simulated rig.
 #[derive(Debug, ClapArgs)]
@@ -42,20 +44,6 @@ pub struct Args {
     /// Preplan candidates drawn from the Halton sequence.
     #[arg(long, default_value_t = 20_000)]
     pub candidates: usize,
-}
-
-/// The transition weight policy named in the rig's `[hips] weight_policy`.
-fn policy_of(name: &str) -> Result<WeightPolicy> {
-    let transition = match name {
-        "linear" => TransitionWeights::Linear { scale: 1.0 },
-        "constant" => TransitionWeights::Constant { weight: 1.0 },
-        "exponential" => TransitionWeights::Exponential { growth: 1.2 },
-        other => bail!("hips.weight_policy '{other}': expected linear, constant or exponential"),
-    };
-    Ok(WeightPolicy {
-        preplan: 1.0,
-        transition,
-    })
 }
 
 fn write_models(dir: &Path, prefix: &str, r: &[hips::camera::CameraModel; 2]) -> Result<()> {
@@ -102,17 +90,35 @@ pub fn run(args: Args) -> Result<()> {
         None => default_mock_rig()?,
     };
     let rig = &loaded.rig;
-    let oracle = args.oracle || rig.mock.oracle;
-    let setup = setup_from_rig(rig)?;
-    let policy = policy_of(&rig.hips.weight_policy)?;
+    if rig.arm.driver != ArmDriver::Mock || rig.cameras.driver != CameraDriver::Mock {
+        bail!(
+            "rig '{}': the demo runs on the simulated rig only (arm.driver and cameras.driver \
+             must be \"mock\"); use `hips calibrate` and `hips move` on hardware",
+            rig.name
+        );
+    }
+    let hw = open_rig(
+        &loaded,
+        &OpenOptions {
+            force_oracle: args.oracle,
+        },
+    )?;
+    let oracle = matches!(hw.cameras, RigCameras::Oracle(_));
+    let truth = hw
+        .truth
+        .clone()
+        .context("a mock rig without simulator truth")?;
+    let tool_pitch = std::f64::consts::FRAC_PI_4;
 
     // The target: a paper grid point both arms reach and both truth cameras see.
     let grid = paper_target_grid();
     let usable = |i: usize| {
         grid.get(i).is_some_and(|t| {
-            study_ik(&setup, &setup.nominal_arm, t).is_ok()
-                && study_ik(&setup, &setup.truth_arm, t).is_ok()
-                && setup.truth_cameras.iter().all(|c| {
+            hw.kinematics
+                .inverse(t, None, &[0.0, -0.3, 1.2, 0.3])
+                .is_ok()
+                && truth.arm.ik(t, tool_pitch, true).is_ok()
+                && truth.cameras.iter().all(|c| {
                     c.pixel(t)
                         .is_some_and(|q| inside_image(&q, c.image_size(), 0.0))
                 })
@@ -131,8 +137,8 @@ pub fn run(args: Args) -> Result<()> {
     let target = grid[grid_index];
     // What a person clicking the target in both images gives: its truth projection.
     let cue = match (
-        setup.truth_cameras[0].pixel(&target),
-        setup.truth_cameras[1].pixel(&target),
+        truth.cameras[0].pixel(&target),
+        truth.cameras[1].pixel(&target),
     ) {
         (Some(l), Some(r)) => [l, r],
         _ => bail!("target {grid_index} does not project into both cameras"),
@@ -149,27 +155,39 @@ pub fn run(args: Args) -> Result<()> {
         }
     };
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let mut writer = DatasetWriter::create(&out.join("samples.jsonl"))?;
+    let writer = DatasetWriter::create(&out.join("samples.jsonl"))?;
 
-    let (mut arm, mut sensor) = build_hardware(&setup, rig.mock.seed, oracle)?;
-    let progress = ProgressBar::new((setup.preplan_poses + setup.transition_steps) as u64);
+    let settings = plan_settings(!oracle, rig.hips.preplan_poses, args.candidates);
+    let poses: Vec<Vec<f64>> =
+        make_plan(&hw.kinematics, &hw.nominal_models, &hw.safety, &settings)?
+            .into_iter()
+            .map(|p| p.0)
+            .collect();
+    let progress = ProgressBar::new((poses.len() + rig.hips.transition_steps) as u64);
     if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} samples") {
         progress.set_style(style.progress_chars("=> "));
     }
     progress.set_message(if oracle { "oracle" } else { "rendering" });
     let started = std::time::Instant::now();
-    let result = Session::new(&setup, &mut arm, sensor.as_mut(), &mut writer, &progress).run(
-        &target,
-        &cue,
-        args.candidates,
-        &FitOptions::default(),
-        policy,
-    )?;
+    let observer = recording_observer(writer, progress.clone(), RecordState::default(), None);
+    let (mut hips_loop, _) = hw.into_loop();
+    let result = run_demo(&mut hips_loop, &truth, &poses, &target, &cue, observer)?;
     progress.finish_and_clear();
     let elapsed_s = started.elapsed().as_secs_f64();
 
     write_models(&out, "static", &result.static_models)?;
     write_models(&out, "online", &result.online_models)?;
+    if let Some(fits) = hips_loop.fits() {
+        let samples = hips_loop.samples_of(hips_loop.preplan())?;
+        for (k, side) in ["left", "right"].into_iter().enumerate() {
+            residual_plot(
+                &out.join(format!("static-residuals-{side}.png")),
+                &format!("hips demo: Static HIPS, {side} camera, observed vs predicted"),
+                &samples[k],
+                &fits[k],
+            )?;
+        }
+    }
     let sensor_name = if oracle {
         "oracle"
     } else {

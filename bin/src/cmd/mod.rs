@@ -1,9 +1,11 @@
 //! One module per subcommand.
+pub mod calibrate;
 pub mod camera;
 pub mod demo;
 pub mod detect;
 pub mod ids;
 pub mod mock_servo;
 pub mod model;
+pub mod refit;
 pub mod servo;
 pub mod sim_study;

@@ -352,7 +352,6 @@ pub struct LoadedRig {
 
 impl LoadedRig {
     /// Resolve a path written in the rig file against the rig file's folder.
-    #[allow(dead_code)] // used by calibrate (hardware models), which lands next
     pub fn resolve(&self, p: &str) -> PathBuf {
         let p = Path::new(p);
         if p.is_absolute() {

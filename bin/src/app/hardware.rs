@@ -1,0 +1,783 @@
+//! Open a rig file into hardware: the arm, the stereo cameras, the fiducial tracker, the
+//! nominal kinematics and camera models, and the loop settings — everything a
+//! [`hips::hips_loop::HipsLoop`] needs, for every driver the rig file allows.
+//!
+//! [`open_rig`] is the one entry point. Drivers are erased behind small enums
+//! ([`RigArm`], [`RigCameras`], [`RigTracker`]) that implement the `hips::hardware` traits, so a
+//! command is written once over [`RigLoop`]:
+//!
+//! ```text
+//! let hw = open_rig(&loaded, &OpenOptions::default())?;
+//! let (mut hips_loop, truth) = hw.into_loop();
+//! hips_loop.run_preplan(&poses)?;
+//! ```
+//!
+//! Mock rigs (`arm.driver = "mock"`, `cameras.driver = "mock"`) simulate the paper arm: the
+//! truth arm's link lengths, joint zeros and backlash, and the truth cameras, are the nominal
+//! ones perturbed as `[mock]` says; the cameras render the fiducial where the truth arm puts
+//! it (plus an optional target board and a textured floor) and the rig's tracker finds it, or,
+//! with `mock.oracle = true`, the fiducial's truth projection plus `hips.pixel_sigma_px` noise
+//! is reported without images. [`MockTruth`] gives the simulator's ground truth for scoring.
+//!
+//! Units: SI inside (m, rad, s); the rig file's mm/deg are converted here.
+
+use std::collections::VecDeque;
+use std::f64::consts::FRAC_PI_4;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use drivers::camera::{
+    open_v4l2_stereo, CameraConfig, PairingConfig, PixelFormat, ReplayCamera, V4l2StereoCamera,
+};
+use drivers::dynamixel::{ArmConfig, Direction, DynamixelArm, JointConfig, Model};
+use drivers::DriverError;
+use hips::camera::{CameraModel, FitSet, ModelFile};
+use hips::chain_kinematics::ChainKinematics;
+use hips::estimate::{FitOptions, TransitionWeights, WeightPolicy};
+use hips::hardware::{Arm, Detection, FiducialTracker, Frame, StereoCamera, StereoFrame};
+use hips::hips_loop::{HipsLoop, LoopSettings};
+use hips::kinematics::{Chain, IkOptions};
+use hips::planner::{ApproachDirection, PlannerSettings};
+use image::GrayImage;
+use mock_hw::render::{
+    Background, Exposure, Fiducial, FiducialPattern, RenderSettings, Renderer, Scene, TagPattern,
+    TargetBoard,
+};
+use mock_hw::study::cameras::drifted;
+use mock_hw::study::paper_arm::NOMINAL_LENGTHS_M;
+use mock_hw::study::PaperArm;
+use mock_hw::{MockError, OracleStereo, SimArm, SimArmConfig, SimClock, SimStereo, TruthHandle};
+use nalgebra::{Vector2, Vector3};
+use vision::apriltag::{AprilTagConfig, AprilTagTracker, TagFamily};
+use vision::blob::{BlobConfig, BlobPolarity, BlobTracker};
+use vision::VisionError;
+
+use crate::rig::{ArmDriver, CameraDriver, FiducialKind, LoadedRig, Rig};
+
+/// An error of one of the erased drivers.
+#[derive(Debug, thiserror::Error)]
+pub enum HardwareError {
+    /// The simulated arm, cameras or oracle.
+    #[error("mock hardware: {0}")]
+    Mock(#[from] MockError),
+    /// A real driver (Dynamixel bus, V4L2 cameras, replay folder).
+    #[error("driver: {0}")]
+    Driver(#[from] DriverError),
+    /// A fiducial tracker.
+    #[error("tracker: {0}")]
+    Vision(#[from] VisionError),
+    /// The oracle tracker was asked for more images than the oracle cameras captured.
+    #[error("oracle tracker: no oracle measurement pending (capture a pair first)")]
+    OracleEmpty,
+}
+
+/// The arm driver of a rig.
+pub enum RigArmDriver {
+    /// The simulated paper arm.
+    Mock(Box<SimArm<PaperArm>>),
+    /// Dynamixel servos on a serial port.
+    Dynamixel(Box<DynamixelArm>),
+}
+
+/// The arm of a rig. Angles in rad, in the nominal chain's convention.
+///
+/// The timeout given to [`Arm::move_to`] counts from when the move should have arrived: the
+/// largest joint travel at `speed_rad_s` is added to it, so long preplan moves of a slow arm
+/// do not time out while short ones still fail fast.
+pub struct RigArm {
+    /// The driver.
+    pub driver: RigArmDriver,
+    /// The joint speed moves are commanded with (rad/s).
+    pub speed_rad_s: f64,
+}
+
+impl Arm for RigArm {
+    type Error = HardwareError;
+
+    fn joint_count(&self) -> usize {
+        match &self.driver {
+            RigArmDriver::Mock(a) => a.joint_count(),
+            RigArmDriver::Dynamixel(a) => a.joint_count(),
+        }
+    }
+
+    fn read_joints(&mut self) -> Result<Vec<f64>, HardwareError> {
+        Ok(match &mut self.driver {
+            RigArmDriver::Mock(a) => a.read_joints()?,
+            RigArmDriver::Dynamixel(a) => a.read_joints()?,
+        })
+    }
+
+    fn move_to(&mut self, goal_rad: &[f64], timeout: Duration) -> Result<Vec<f64>, HardwareError> {
+        let from = self.read_joints()?;
+        let travel = from
+            .iter()
+            .zip(goal_rad)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let expected = travel / self.speed_rad_s.max(1e-3);
+        let timeout = timeout + Duration::from_secs_f64(expected.min(3600.0));
+        Ok(match &mut self.driver {
+            RigArmDriver::Mock(a) => a.move_to(goal_rad, timeout)?,
+            RigArmDriver::Dynamixel(a) => a.move_to(goal_rad, timeout)?,
+        })
+    }
+
+    fn stop(&mut self) -> Result<(), HardwareError> {
+        match &mut self.driver {
+            RigArmDriver::Mock(a) => a.stop()?,
+            RigArmDriver::Dynamixel(a) => a.stop()?,
+        }
+        Ok(())
+    }
+}
+
+/// What the oracle cameras measured for the last pair, waiting for the oracle tracker.
+type OracleQueue = Arc<Mutex<VecDeque<Option<Vector2<f64>>>>>;
+
+fn lock_queue(q: &OracleQueue) -> std::sync::MutexGuard<'_, VecDeque<Option<Vector2<f64>>>> {
+    match q.lock() {
+        Ok(g) => g,
+        Err(poisoned) => poisoned.into_inner(),
+    }
+}
+
+/// Oracle "cameras": each capture projects the truth fiducial with the truth cameras (plus
+/// noise) and hands the two pixels to the paired [`RigTracker::Oracle`]; the frames are 1×1
+/// placeholders. For fast tests and the paper's measurement model (no images).
+pub struct OracleCameras {
+    oracle: OracleStereo<CameraModel>,
+    truth: MockTruth,
+    queue: OracleQueue,
+    sequence: u64,
+}
+
+impl StereoCamera for OracleCameras {
+    type Error = HardwareError;
+
+    fn capture(&mut self) -> Result<StereoFrame, HardwareError> {
+        let p = self.truth.fiducial_position()?;
+        let seen = self.oracle.observe(&p);
+        {
+            let mut q = lock_queue(&self.queue);
+            q.clear();
+            q.push_back(seen.map(|s| s[0]));
+            q.push_back(seen.map(|s| s[1]));
+        }
+        self.truth.clock.advance(Duration::from_millis(33));
+        let frame = |sequence| Frame {
+            image: GrayImage::new(1, 1),
+            timestamp: self.truth.clock.now(),
+            sequence,
+        };
+        self.sequence += 1;
+        Ok(StereoFrame {
+            left: frame(self.sequence),
+            right: frame(self.sequence),
+        })
+    }
+}
+
+/// The stereo cameras of a rig.
+pub enum RigCameras {
+    /// Rendered images of the simulated scene.
+    Mock(Box<SimStereo<CameraModel>>),
+    /// Projected truth points, no images (`mock.oracle = true`).
+    Oracle(Box<OracleCameras>),
+    /// Two V4L2 USB cameras.
+    V4l2(Box<V4l2StereoCamera>),
+    /// A recorded folder of pairs.
+    Replay(Box<ReplayCamera>),
+}
+
+impl StereoCamera for RigCameras {
+    type Error = HardwareError;
+
+    fn capture(&mut self) -> Result<StereoFrame, HardwareError> {
+        Ok(match self {
+            RigCameras::Mock(c) => c.capture()?,
+            RigCameras::Oracle(c) => c.capture()?,
+            RigCameras::V4l2(c) => c.capture()?,
+            RigCameras::Replay(c) => c.capture()?,
+        })
+    }
+}
+
+/// The fiducial tracker of a rig.
+pub enum RigTracker {
+    /// An AprilTag (`fiducial.kind = "apriltag"`).
+    AprilTag(Box<AprilTagTracker>),
+    /// A round blob (`fiducial.kind = "blob"`).
+    Blob(Box<BlobTracker>),
+    /// The oracle's measurements, in capture order (left, then right).
+    Oracle(OracleQueue),
+}
+
+impl FiducialTracker for RigTracker {
+    type Error = HardwareError;
+
+    fn find(
+        &mut self,
+        image: &GrayImage,
+        predicted_px: Option<Vector2<f64>>,
+    ) -> Result<Option<Detection>, HardwareError> {
+        Ok(match self {
+            RigTracker::AprilTag(t) => t.find(image, predicted_px)?,
+            RigTracker::Blob(t) => t.find(image, predicted_px)?,
+            RigTracker::Oracle(q) => {
+                let seen = lock_queue(q)
+                    .pop_front()
+                    .ok_or(HardwareError::OracleEmpty)?;
+                seen.map(|center| Detection {
+                    id: None,
+                    center,
+                    corners: None,
+                    margin: f64::INFINITY,
+                })
+            }
+        })
+    }
+}
+
+/// The simulator's ground truth of a mock rig (shared with the simulated cameras).
+#[derive(Clone)]
+pub struct MockTruth {
+    /// The truth arm (link lengths nominal + `mock.link_error_mm`).
+    pub arm: PaperArm,
+    /// The truth cameras (nominal drifted by `mock.camera_drift_deg`/`_mm`), left and right.
+    pub cameras: [CameraModel; 2],
+    /// The fiducial's offset from the flange origin (m, flange frame).
+    pub fiducial_offset_m: Vector3<f64>,
+    /// The simulated clock shared by arm and cameras.
+    pub clock: SimClock,
+    handle: TruthHandle,
+    board: Arc<Mutex<Option<TargetBoard>>>,
+}
+
+impl MockTruth {
+    /// Where the fiducial truly is now (m, world).
+    pub fn fiducial_position(&self) -> Result<Vector3<f64>, MockError> {
+        let q = self.handle.link_angles();
+        Ok(self.arm.fk(&q)? + self.arm.flange_rotation(&q)? * self.fiducial_offset_m)
+    }
+
+    /// Where the tool point (the flange origin) truly is now (m, world).
+    pub fn tool_position(&self) -> Result<Vector3<f64>, MockError> {
+        self.arm.fk(&self.handle.link_angles())
+    }
+
+    /// Place (or remove) the target board the rendering cameras draw from the next capture on
+    /// (its cues are what a board target is triangulated from).
+    #[allow(dead_code)] // for board targets of `hips move` (branch app2); the demo uses a pixel target
+    pub fn set_board(&self, board: Option<TargetBoard>) {
+        match self.board.lock() {
+            Ok(mut g) => *g = board,
+            Err(poisoned) => *poisoned.into_inner() = board,
+        }
+    }
+
+    fn board(&self) -> Option<TargetBoard> {
+        match self.board.lock() {
+            Ok(g) => g.clone(),
+            Err(poisoned) => poisoned.into_inner().clone(),
+        }
+    }
+}
+
+/// Choices made by the command, not by the rig file.
+#[derive(Debug, Clone, Default)]
+pub struct OpenOptions {
+    /// Use the oracle on a mock rig even when the rig file says `mock.oracle = false`.
+    pub force_oracle: bool,
+}
+
+/// Safety limits of the rig file, in SI.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SafetyLimits {
+    /// Lower corner of the allowed tool workspace (m, arm base frame).
+    pub workspace_min_m: Vector3<f64>,
+    /// Upper corner of the allowed tool workspace (m, arm base frame).
+    pub workspace_max_m: Vector3<f64>,
+    /// Largest joint speed (rad/s).
+    pub max_joint_speed_rad_s: f64,
+    /// Turn torque off when the command ends.
+    pub torque_off_on_exit: bool,
+}
+
+impl SafetyLimits {
+    /// Whether the tool point `p_m` (m) is inside the workspace box.
+    pub fn contains(&self, p_m: &Vector3<f64>) -> bool {
+        (0..3).all(|k| p_m[k] >= self.workspace_min_m[k] && p_m[k] <= self.workspace_max_m[k])
+    }
+}
+
+/// The HIPS loop over a rig's erased hardware.
+pub type RigLoop = HipsLoop<RigArm, RigCameras, RigTracker, ChainKinematics>;
+
+/// Everything opened from a rig file.
+pub struct RigHardware {
+    /// The arm.
+    pub arm: RigArm,
+    /// The stereo cameras.
+    pub cameras: RigCameras,
+    /// The fiducial tracker.
+    pub tracker: RigTracker,
+    /// The nominal kinematics (chain with the fiducial offset, IK settings).
+    pub kinematics: ChainKinematics,
+    /// Nominal camera models, left and right (m).
+    pub nominal_models: [CameraModel; 2],
+    /// Loop settings from `[arm]` and `[hips]`.
+    pub settings: LoopSettings,
+    /// Safety limits from `[safety]`.
+    pub safety: SafetyLimits,
+    /// Ground truth, for a mock rig.
+    pub truth: Option<MockTruth>,
+    /// A short description of the drivers, for reports (`mock arm, rendered cameras, apriltag`).
+    pub description: String,
+}
+
+impl RigHardware {
+    /// Whether the arm is real hardware (ask before moving it).
+    pub fn is_real_arm(&self) -> bool {
+        !matches!(self.arm.driver, RigArmDriver::Mock(_))
+    }
+
+    /// Put the hardware into a [`RigLoop`] started from the nominal models; the ground truth
+    /// (mock rigs) is returned beside it.
+    pub fn into_loop(self) -> (RigLoop, Option<MockTruth>) {
+        let l = HipsLoop::new(
+            self.arm,
+            self.cameras,
+            self.tracker,
+            self.kinematics,
+            self.settings,
+        )
+        .with_nominal_models(self.nominal_models);
+        (l, self.truth)
+    }
+}
+
+/// The transition weight policy named by `[hips] weight_policy`.
+pub fn weight_policy(name: &str) -> Result<WeightPolicy> {
+    let transition = match name {
+        "linear" => TransitionWeights::Linear { scale: 1.0 },
+        "constant" => TransitionWeights::Constant { weight: 1.0 },
+        "exponential" => TransitionWeights::Exponential { growth: 1.2 },
+        other => bail!("hips.weight_policy '{other}': expected linear, constant or exponential"),
+    };
+    Ok(WeightPolicy {
+        preplan: 1.0,
+        transition,
+    })
+}
+
+/// The fit set named by `[hips] fit` (or `--fit`).
+pub fn fit_set(name: &str) -> Result<FitSet> {
+    Ok(match name {
+        "all" => FitSet::All,
+        "extrinsics" => FitSet::Extrinsics,
+        "linear" => FitSet::Linear,
+        other => bail!("fit '{other}': expected all, extrinsics or linear"),
+    })
+}
+
+/// The nominal kinematics of `[arm] kinematics` (preset name, chain `.toml` or `.urdf`), with
+/// the fiducial offset of `[fiducial] offset_mm`. The paper arm's IK keeps the study's 45° tool
+/// pitch; other chains solve for position only.
+pub fn nominal_kinematics(loaded: &LoadedRig) -> Result<ChainKinematics> {
+    let rig = &loaded.rig;
+    let spec = rig.arm.kinematics.trim();
+    let (chain, ik) = match spec {
+        "paper-arm" => (Chain::paper_arm(), IkOptions::tool_pitch(FRAC_PI_4)),
+        "openmanipulator-x" => (Chain::openmanipulator_x(), IkOptions::default()),
+        path if path.ends_with(".urdf") => {
+            let (Some(base), Some(tip)) = (&rig.arm.urdf_base_link, &rig.arm.urdf_tip_link) else {
+                bail!("arm.kinematics '{path}' is a URDF: set arm.urdf_base_link and arm.urdf_tip_link");
+            };
+            let file = loaded.resolve(path);
+            let chain = Chain::from_urdf_file(&file, base, tip)
+                .with_context(|| format!("arm.kinematics: reading {}", file.display()))?;
+            (chain, IkOptions::default())
+        }
+        path if path.ends_with(".toml") => {
+            let file = loaded.resolve(path);
+            let chain = Chain::from_toml_file(&file)
+                .with_context(|| format!("arm.kinematics: reading {}", file.display()))?;
+            (chain, IkOptions::default())
+        }
+        other => bail!(
+            "arm.kinematics '{other}': expected a preset (paper-arm, openmanipulator-x) or a \
+             path ending in .toml or .urdf"
+        ),
+    };
+    let o = rig.fiducial.offset_mm;
+    let chain = chain
+        .with_fiducial(Vector3::new(o[0], o[1], o[2]) / 1000.0)
+        .context("fiducial.offset_mm")?;
+    Ok(ChainKinematics::new(chain, ik))
+}
+
+/// The nominal camera models of `[cameras]` (left, right), in metres.
+pub fn nominal_models(loaded: &LoadedRig) -> Result<[CameraModel; 2]> {
+    let c = &loaded.rig.cameras;
+    let read = |field: &str, p: &str| -> Result<CameraModel> {
+        let path = loaded.resolve(p);
+        let file = ModelFile::read_in_metres(&path, c.model_unit_mm / 1000.0)
+            .with_context(|| format!("cameras.{field}: reading {}", path.display()))?;
+        Ok(file.model)
+    };
+    Ok([
+        read("left_model", &c.left_model)?,
+        read("right_model", &c.right_model)?,
+    ])
+}
+
+/// Loop settings from `[arm]` and `[hips]`. The approach comes from above the target (against
+/// the chain's `down`).
+pub fn loop_settings(rig: &Rig, kinematics: &ChainKinematics) -> Result<LoopSettings> {
+    let h = &rig.hips;
+    let planner = PlannerSettings {
+        steps: h.transition_steps,
+        approach_distance_m: h.approach_distance_mm / 1000.0,
+        direction: ApproachDirection::Standoff(-kinematics.chain.down().into_inner()),
+        max_joint_step_rad: h.max_joint_step_deg.to_radians(),
+        ..PlannerSettings::default()
+    };
+    planner.validate().context("[hips] approach settings")?;
+    Ok(LoopSettings {
+        move_timeout: Duration::from_millis(rig.arm.move_timeout_ms),
+        fit: FitOptions::default().with_fit_set(fit_set(&h.fit)?),
+        policy: weight_policy(&h.weight_policy)?,
+        planner,
+        tool_axis: None,
+    })
+}
+
+fn tracker_of(rig: &Rig) -> Result<RigTracker> {
+    let f = &rig.fiducial;
+    Ok(match f.kind {
+        FiducialKind::Apriltag => {
+            let family: TagFamily = f.family.parse().context("fiducial.family")?;
+            let t = AprilTagTracker::new(AprilTagConfig {
+                family,
+                follow_id: f.id,
+                min_margin: f.min_margin,
+                ..AprilTagConfig::default()
+            })
+            .context("fiducial: AprilTag tracker")?;
+            RigTracker::AprilTag(Box::new(t))
+        }
+        FiducialKind::Blob => {
+            let polarity = match f.blob_polarity.as_str() {
+                "dark" => BlobPolarity::Dark,
+                "bright" => BlobPolarity::Bright,
+                other => bail!("fiducial.blob_polarity '{other}': expected dark or bright"),
+            };
+            let t = BlobTracker::new(BlobConfig {
+                polarity,
+                ..BlobConfig::default()
+            })
+            .context("fiducial: blob tracker")?;
+            RigTracker::Blob(Box::new(t))
+        }
+    })
+}
+
+fn dynamixel_arm(rig: &Rig, chain: &Chain) -> Result<DynamixelArm> {
+    let a = &rig.arm;
+    if a.joints.len() != chain.dof() {
+        bail!(
+            "arm.joints has {} entries but the kinematics '{}' has {} joints",
+            a.joints.len(),
+            a.kinematics,
+            chain.dof()
+        );
+    }
+    let mut joints = Vec::with_capacity(a.joints.len());
+    for (k, (j, cj)) in a.joints.iter().zip(chain.joints()).enumerate() {
+        let model = Model::from_name(&j.model).with_context(|| {
+            format!(
+                "arm.joints[{k}].model '{}': not a known servo model (xl330-m288, xl430-w250, \
+                 xm430-w350, xm540-w270, xh430-w350)",
+                j.model
+            )
+        })?;
+        let mut c = JointConfig::new(cj.name(), j.id, model);
+        c.direction = if j.direction < 0 {
+            Direction::Reverse
+        } else {
+            Direction::Forward
+        };
+        c.zero_counts =
+            (j.zero_offset_deg / 360.0 * f64::from(model.counts_per_turn())).round() as i32;
+        c.min = j.min_deg.to_radians();
+        c.max = j.max_deg.to_radians();
+        c.write_position_limits = j.write_servo_limits;
+        c.torque_off_on_shutdown = rig.safety.torque_off_on_exit;
+        joints.push(c);
+    }
+    let mut config = ArmConfig::new(&a.port, joints);
+    config.baud = a.baud;
+    if a.profile_velocity_deg_s > 0.0 {
+        config.profile_velocity = a
+            .profile_velocity_deg_s
+            .min(rig.safety.max_joint_speed_deg_s)
+            .to_radians();
+    }
+    if a.profile_acceleration_deg_s2 > 0.0 {
+        config.profile_acceleration = a.profile_acceleration_deg_s2.to_radians();
+    }
+    config.tolerance = a.arrive_tolerance_deg.to_radians();
+    DynamixelArm::connect(config).with_context(|| format!("arm: connecting on {}", a.port))
+}
+
+fn v4l2_cameras(loaded: &LoadedRig) -> Result<V4l2StereoCamera> {
+    let c = &loaded.rig.cameras;
+    let format: PixelFormat = c.format.parse().context("cameras.format")?;
+    let make = |device: &str| CameraConfig {
+        format,
+        width: c.width,
+        height: c.height,
+        fps: (c.fps > 0).then_some(c.fps),
+        exposure: (c.exposure > 0)
+            .then(|| drivers::camera::controls::exposure_from_device_units(c.exposure)),
+        gain: (c.gain >= 0).then_some(c.gain),
+        ..CameraConfig::new(device)
+    };
+    let pairing = PairingConfig {
+        max_skew: Duration::from_millis(c.max_skew_ms),
+        frame_timeout: Duration::from_millis(c.timeout_ms),
+        ..PairingConfig::default()
+    };
+    open_v4l2_stereo(&make(&c.left_device), &make(&c.right_device), pairing)
+        .with_context(|| format!("cameras: opening {} and {}", c.left_device, c.right_device))
+}
+
+/// The joint speed of the rig's moves (rad/s): `arm.profile_velocity_deg_s` capped by
+/// `safety.max_joint_speed_deg_s` (the cap alone when the profile velocity is 0).
+fn arm_speed_rad_s(rig: &Rig) -> f64 {
+    let v = rig.arm.profile_velocity_deg_s;
+    let cap = rig.safety.max_joint_speed_deg_s;
+    (if v > 0.0 { v.min(cap) } else { cap }).to_radians()
+}
+
+/// The simulated paper arm of `[mock]`: truth arm, arm configuration (backlash, zeros,
+/// encoders, speed) and truth cameras drifted from `nominal`.
+fn mock_parts(
+    rig: &Rig,
+    nominal: &[CameraModel; 2],
+) -> Result<(PaperArm, SimArmConfig, [CameraModel; 2])> {
+    if rig.arm.kinematics.trim() != "paper-arm" {
+        bail!(
+            "arm.kinematics '{}': the mock arm simulates the paper arm only (arm.kinematics = \
+             \"paper-arm\")",
+            rig.arm.kinematics
+        );
+    }
+    let m = &rig.mock;
+    let mut lengths = NOMINAL_LENGTHS_M;
+    for (k, l) in lengths.iter_mut().enumerate() {
+        *l += m.link_error_mm.get(k).copied().unwrap_or(0.0) / 1000.0;
+    }
+    let truth = PaperArm::new(lengths).context("mock.link_error_mm")?;
+    let n = 4;
+    let per_joint = |v: &[f64]| -> Vec<f64> {
+        (0..n)
+            .map(|k| v.get(k).copied().unwrap_or(0.0).to_radians())
+            .collect()
+    };
+    let mut config = SimArmConfig::ideal(n);
+    config.limits_rad = truth.limits_rad();
+    config.seed = m.seed ^ 0x05ee_da77;
+    // Start folded up, in front of the cameras (the study's start).
+    config.start_rad = vec![0.0, -0.3, 1.2, 0.3];
+    config.backlash_rad = per_joint(&m.backlash_deg);
+    config.joint_offset_rad = per_joint(&m.joint_offset_error_deg);
+    config.counts_per_turn = (m.encoder_counts > 0).then_some(m.encoder_counts);
+    config.speed_rad_s = arm_speed_rad_s(rig);
+    let angle = m.camera_drift_deg.to_radians();
+    let shift = m.camera_drift_mm / 1000.0;
+    let cameras = [
+        drifted(&nominal[0], angle, shift),
+        drifted(&nominal[1], angle, shift),
+    ];
+    Ok((truth, config, cameras))
+}
+
+/// The floor the rendering cameras see behind the arm: 0.45 m below the base (z down).
+fn floor() -> Background {
+    Background {
+        point: Vector3::new(0.0, 0.0, 0.45),
+        normal: Vector3::z(),
+    }
+}
+
+/// The scene of a mock rig: the tag on its plate at the flange (printed face towards −x of the
+/// flange, columns along +y, rows along +z), the board placed through [`MockTruth::set_board`],
+/// the floor.
+fn mock_scene(rig: &Rig, truth: MockTruth) -> Result<mock_hw::SceneFn> {
+    let f = &rig.fiducial;
+    if f.kind != FiducialKind::Apriltag || !f.family.eq_ignore_ascii_case("tag36h11") {
+        bail!(
+            "fiducial: the mock cameras draw tag36h11 AprilTags only (fiducial.kind = \
+             \"apriltag\", fiducial.family = \"tag36h11\"), or set mock.oracle = true"
+        );
+    }
+    let tag = TagPattern::tag36h11(f.id).context("fiducial.id")?;
+    let size_m = f.size_mm / 1000.0;
+    Ok(Box::new(move |q: &[f64]| {
+        let pose = truth
+            .arm
+            .fk(q)
+            .and_then(|p| Ok((p, truth.arm.flange_rotation(q)?)));
+        let fiducial = pose.ok().map(|(p, rot)| Fiducial {
+            center: p + rot * truth.fiducial_offset_m,
+            s_axis: rot * Vector3::y(),
+            t_axis: rot * Vector3::z(),
+            size_m,
+            pattern: FiducialPattern::Tag(tag.clone()),
+        });
+        Scene {
+            fiducial,
+            board: truth.board(),
+            background: Some(floor()),
+            sky: 0.7,
+        }
+    }))
+}
+
+/// Open the rig's hardware: connect the arm, open the cameras, build the tracker, load the
+/// nominal kinematics and camera models. Nothing moves.
+pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware> {
+    let rig = &loaded.rig;
+    let kinematics = nominal_kinematics(loaded)?;
+    let nominal = nominal_models(loaded)?;
+    let settings = loop_settings(rig, &kinematics)?;
+    let s = &rig.safety;
+    let mm = |v: [f64; 3]| Vector3::new(v[0], v[1], v[2]) / 1000.0;
+    let safety = SafetyLimits {
+        workspace_min_m: mm(s.workspace_min_mm),
+        workspace_max_m: mm(s.workspace_max_mm),
+        max_joint_speed_rad_s: s.max_joint_speed_deg_s.to_radians(),
+        torque_off_on_exit: s.torque_off_on_exit,
+    };
+    let oracle = options.force_oracle || rig.mock.oracle;
+
+    let mut truth = None;
+    let driver = match rig.arm.driver {
+        ArmDriver::Mock => {
+            let (truth_arm, config, truth_cameras) = mock_parts(rig, &nominal)?;
+            let clock = SimClock::new();
+            let arm = SimArm::new(truth_arm.clone(), config, clock.clone())
+                .context("building the simulated arm from [mock]")?;
+            let o = rig.fiducial.offset_mm;
+            truth = Some(MockTruth {
+                arm: truth_arm,
+                cameras: truth_cameras,
+                fiducial_offset_m: mm(o),
+                clock,
+                handle: arm.truth_handle(),
+                board: Arc::new(Mutex::new(None)),
+            });
+            RigArmDriver::Mock(Box::new(arm))
+        }
+        ArmDriver::Dynamixel => {
+            RigArmDriver::Dynamixel(Box::new(dynamixel_arm(rig, &kinematics.chain)?))
+        }
+    };
+
+    let arm = RigArm {
+        driver,
+        speed_rad_s: arm_speed_rad_s(rig),
+    };
+
+    let (cameras, tracker) = match rig.cameras.driver {
+        CameraDriver::Mock => {
+            let Some(t) = truth.clone() else {
+                bail!(
+                    "cameras.driver = \"mock\" needs arm.driver = \"mock\": the simulated \
+                     cameras draw the simulated arm"
+                );
+            };
+            if oracle {
+                let queue: OracleQueue = Arc::new(Mutex::new(VecDeque::new()));
+                let cams = OracleCameras {
+                    oracle: OracleStereo::new(
+                        t.cameras.clone(),
+                        rig.hips.pixel_sigma_px,
+                        rig.mock.seed,
+                    )?,
+                    truth: t,
+                    queue: queue.clone(),
+                    sequence: 0,
+                };
+                (
+                    RigCameras::Oracle(Box::new(cams)),
+                    RigTracker::Oracle(queue),
+                )
+            } else {
+                let settings = RenderSettings::default();
+                let renderers = [
+                    Renderer::new(t.cameras[0].clone(), settings),
+                    Renderer::new(t.cameras[1].clone(), settings),
+                ];
+                let exposure = Exposure {
+                    noise_sigma_dn: rig.mock.image_noise,
+                    ..Exposure::default()
+                };
+                let cams = SimStereo::new(
+                    renderers,
+                    exposure,
+                    t.handle.clone(),
+                    mock_scene(rig, t.clone())?,
+                    t.clock.clone(),
+                    rig.mock.seed ^ 0x00ca_3e5a,
+                );
+                (RigCameras::Mock(Box::new(cams)), tracker_of(rig)?)
+            }
+        }
+        CameraDriver::V4l2 => (
+            RigCameras::V4l2(Box::new(v4l2_cameras(loaded)?)),
+            tracker_of(rig)?,
+        ),
+        CameraDriver::Replay => {
+            if rig.cameras.replay_dir.trim().is_empty() {
+                bail!("cameras.driver = \"replay\" needs cameras.replay_dir");
+            }
+            let dir = loaded.resolve(&rig.cameras.replay_dir);
+            let cam = ReplayCamera::open(&dir)
+                .with_context(|| format!("cameras.replay_dir: opening {}", dir.display()))?;
+            (RigCameras::Replay(Box::new(cam)), tracker_of(rig)?)
+        }
+    };
+    let description = format!(
+        "{} arm, {} cameras, {}",
+        match rig.arm.driver {
+            ArmDriver::Mock => "mock",
+            ArmDriver::Dynamixel => "dynamixel",
+        },
+        match (&cameras, rig.cameras.driver) {
+            (RigCameras::Oracle(_), _) => "oracle",
+            (_, CameraDriver::Mock) => "rendered",
+            (_, CameraDriver::V4l2) => "v4l2",
+            (_, CameraDriver::Replay) => "replay",
+        },
+        match &tracker {
+            RigTracker::AprilTag(_) => "apriltag",
+            RigTracker::Blob(_) => "blob",
+            RigTracker::Oracle(_) => "oracle",
+        }
+    );
+    Ok(RigHardware {
+        arm,
+        cameras,
+        tracker,
+        kinematics,
+        nominal_models: nominal,
+        settings,
+        safety,
+        truth,
+        description,
+    })
+}

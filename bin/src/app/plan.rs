@@ -1,0 +1,148 @@
+//! The preplanned trajectory of a rig (paper §2.2) and the file that keeps it in a run folder
+//! (`plan.json`), so that `hips calibrate --resume` goes on with the very same poses.
+//!
+//! Poses come from [`hips::preplan::generate_preplan`] (Halton candidates in the joint limits,
+//! farthest-point spread over both images and joint space), keeping those where the nominal
+//! FK of the fiducial projects into both nominal images with a margin, inside the safety
+//! workspace, and — for a flat tag whose face direction is known — facing both cameras.
+
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use hips::camera::CameraModel;
+use hips::chain_kinematics::ChainKinematics;
+use hips::preplan::{generate_preplan, PreplanOptions};
+use nalgebra::{Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::fit_report::image_size;
+use super::hardware::SafetyLimits;
+
+/// The plan file of a run folder.
+pub const PLAN_FILE: &str = "plan.json";
+
+/// How poses are chosen.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanSettings {
+    /// Number of poses.
+    pub poses: usize,
+    /// Halton candidates drawn.
+    pub candidates: usize,
+    /// The fiducial must project this far inside both image borders (px).
+    pub image_margin_px: f64,
+    /// For a flat fiducial: its printed face normal in the flange frame and the largest angle
+    /// (rad) between it and the direction to each camera; `None` for a point-like fiducial.
+    pub facing: Option<([f64; 3], f64)>,
+}
+
+/// A run's preplan: the settings, the rig it was made for, and the poses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// The rig's name.
+    pub rig_name: String,
+    /// The rig file (absolute), or `None` for the built-in mock rig.
+    pub rig_file: Option<String>,
+    /// How the poses were chosen.
+    pub settings: PlanSettings,
+    /// Joint goals (rad), in order.
+    pub poses_rad: Vec<Vec<f64>>,
+    /// Where the nominal models predicted the fiducial, left and right (px), per pose.
+    pub predicted_px: Vec<[[f64; 2]; 2]>,
+}
+
+impl Plan {
+    /// Write `plan.json` into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        let path = dir.join(PLAN_FILE);
+        let tmp = dir.join(format!("{PLAN_FILE}.tmp"));
+        std::fs::write(&tmp, serde_json::to_string_pretty(self)?)
+            .with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+        Ok(())
+    }
+
+    /// Read `plan.json` from `dir`.
+    pub fn read(dir: &Path) -> Result<Self> {
+        let path = dir.join(PLAN_FILE);
+        let text = std::fs::read_to_string(&path).with_context(|| {
+            format!(
+                "reading {} (is this a calibrate run folder?)",
+                path.display()
+            )
+        })?;
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+    }
+}
+
+fn inside(q: &Vector2<f64>, size: (u32, u32), margin: f64) -> bool {
+    q.x >= -0.5 + margin
+        && q.y >= -0.5 + margin
+        && q.x <= f64::from(size.0) - 0.5 - margin
+        && q.y <= f64::from(size.1) - 0.5 - margin
+}
+
+/// Choose the preplan poses of a rig.
+pub fn make_plan(
+    kinematics: &ChainKinematics,
+    nominal: &[CameraModel; 2],
+    safety: &SafetyLimits,
+    settings: &PlanSettings,
+) -> Result<Vec<(Vec<f64>, [Vector2<f64>; 2])>> {
+    let chain = &kinematics.chain;
+    let limits: Vec<(f64, f64)> = chain
+        .joints()
+        .iter()
+        .map(|j| j.limits().sampling_interval())
+        .collect();
+    let options = PreplanOptions {
+        poses: settings.poses,
+        candidates: settings.candidates,
+        limits_rad: limits,
+        limit_margin_rad: 0.0,
+        joint_weight: 0.5,
+    };
+    let size = image_size(&nominal[0]);
+    if size.0 == 0 || image_size(&nominal[1]).0 == 0 {
+        bail!("the nominal camera models do not give their image size (add it to the model files)");
+    }
+    let facing = settings
+        .facing
+        .map(|(n, a)| (Vector3::new(n[0], n[1], n[2]).normalize(), a.cos()));
+    let poses = generate_preplan(&options, size, |q| {
+        let p = chain.fiducial_position(q).ok()?;
+        if !safety.contains(&chain.tool_position(q).ok()?) {
+            return None;
+        }
+        if let Some((normal, min_cos)) = facing {
+            let face = chain.world_from_flange(q).ok()?.rotation * normal;
+            if nominal
+                .iter()
+                .any(|c| face.dot(&(c.c - p).normalize()) < min_cos)
+            {
+                return None;
+            }
+        }
+        let l = nominal[0].project(&p).ok()?;
+        let r = nominal[1].project(&p).ok()?;
+        (inside(&l, image_size(&nominal[0]), settings.image_margin_px)
+            && inside(&r, image_size(&nominal[1]), settings.image_margin_px))
+        .then_some([l, r])
+    })
+    .context("choosing the preplan poses")?;
+    Ok(poses
+        .into_iter()
+        .map(|p| (p.q_rad, p.predicted_px))
+        .collect())
+}
+
+/// The plan settings of a rig: `poses` poses from `candidates` Halton candidates, 20 px inside
+/// the image borders; the mock cameras' tag is a printed plate facing −x of the flange, kept
+/// within 55° of both cameras (real fiducials' face directions are not in the rig file).
+pub fn plan_settings(rendered_mock_tag: bool, poses: usize, candidates: usize) -> PlanSettings {
+    PlanSettings {
+        poses,
+        candidates,
+        image_margin_px: 20.0,
+        facing: rendered_mock_tag.then_some(([-1.0, 0.0, 0.0], 55f64.to_radians())),
+    }
+}

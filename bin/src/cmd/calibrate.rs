@@ -1,0 +1,344 @@
+//! `hips calibrate`: Static HIPS on a rig — choose the preplanned poses (reporting how well they
+//! cover both images), move to each, capture, detect, append the sample to the dataset as it
+//! comes (flushed), fit both cameras (eq. 1), and write the models, a report and the Fig. 7/11
+//! plots into the run folder.
+//!
+//! Run folder: `plan.json` (the poses, so `--resume` continues with the same list),
+//! `samples.jsonl` (one record per pose), `left.cahvor`/`right.cahvor`, `report.json`,
+//! `report.txt`, `residuals-left.png`/`residuals-right.png`.
+//!
+//! Ctrl-C finishes the current move and observation, records it, stops the arm, and exits
+//! non-zero saying how to resume. Before the first motion of a real arm the planned motion is
+//! shown and must be confirmed on stdin, unless `--yes`.
+
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+
+use anyhow::{bail, Context, Result};
+use clap::Args as ClapArgs;
+use hips::coverage::image_coverage;
+use hips::dataset::{DatasetWriter, Phase, SampleRecord};
+use hips::hardware::Arm;
+use hips::hips_loop::Observation;
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::Vector2;
+use serde_json::json;
+
+use crate::app::fit_report::{image_size, write_fit_report, COVERAGE_GRID, SIDES};
+use crate::app::hardware::{open_rig, OpenOptions, RigCameras, RigHardware};
+use crate::app::mock_rig::default_mock_rig;
+use crate::app::plan::{make_plan, plan_settings, Plan, PLAN_FILE};
+use crate::app::session::{recording_observer, RecordState};
+use crate::rig::{self, LoadedRig};
+
+/// The dataset file of a run folder.
+pub const DATASET_FILE: &str = "samples.jsonl";
+
+/// Calibrate the cameras of a rig (Static HIPS).
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// Rig file (default: the built-in mock rig; on --resume, the rig of the run).
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Run folder (default: runs/calibrate-<unix time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Go on with an interrupted run: in --out, or in the folder given here.
+    #[arg(long, num_args = 0..=1, value_name = "DIR")]
+    pub resume: Option<Option<PathBuf>>,
+    /// Do not ask before moving a real arm.
+    #[arg(long)]
+    pub yes: bool,
+    /// Also write the report as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Number of preplan poses (default: the rig's hips.preplan_poses).
+    #[arg(long)]
+    pub poses: Option<usize>,
+    /// Halton candidates the poses are chosen from.
+    #[arg(long, default_value_t = 20_000)]
+    pub candidates: usize,
+    /// Mock rigs: use the oracle (projected points + noise) instead of rendered images.
+    #[arg(long)]
+    pub oracle: bool,
+    /// Testing: behave as if Ctrl-C were pressed after this many new samples.
+    #[arg(long, hide = true)]
+    pub stop_after: Option<usize>,
+}
+
+fn default_out() -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    PathBuf::from(format!("runs/calibrate-{secs}"))
+}
+
+/// The rig of a run: `--rig`, else the plan's rig file, else the built-in mock rig.
+pub fn rig_of_run(rig: Option<&Path>, plan: Option<&Plan>) -> Result<LoadedRig> {
+    match (rig, plan.and_then(|p| p.rig_file.as_ref())) {
+        (Some(p), _) => Ok(rig::load(p)?),
+        (None, Some(f)) => rig::load(Path::new(f))
+            .with_context(|| format!("the run's rig file {f} (give another with --rig)")),
+        (None, None) => default_mock_rig(),
+    }
+}
+
+fn observation_of(r: &SampleRecord) -> Observation {
+    let px = |p: Option<[f64; 2]>| p.map(|p| Vector2::new(p[0], p[1]));
+    Observation {
+        joints: r.joints_rad.clone(),
+        pixels: [px(r.left_px), px(r.right_px)],
+        misses: [None, None],
+    }
+}
+
+/// The preplan observations already in a dataset, checked against the plan: record `i` must
+/// be preplan pose `i`.
+fn done_of(records: &[SampleRecord], plan: &Plan, path: &Path) -> Result<Vec<Observation>> {
+    if records.len() > plan.poses_rad.len() {
+        bail!(
+            "{}: {} records but the plan has {} poses",
+            path.display(),
+            records.len(),
+            plan.poses_rad.len()
+        );
+    }
+    for (i, r) in records.iter().enumerate() {
+        if r.index != i || r.phase != Phase::Preplan || r.goal_rad != plan.poses_rad[i] {
+            bail!(
+                "{}: record {} is not preplan pose {i} of {} (index {}, phase {:?})",
+                path.display(),
+                i + 1,
+                PLAN_FILE,
+                r.index,
+                r.phase
+            );
+        }
+    }
+    Ok(records.iter().map(observation_of).collect())
+}
+
+fn confirm_motion(hw: &RigHardware, plan: &Plan, start: usize, yes: bool) -> Result<()> {
+    if !hw.is_real_arm() || yes {
+        return Ok(());
+    }
+    let todo = &plan.poses_rad[start..];
+    let n = todo.first().map_or(0, Vec::len);
+    println!(
+        "About to move the real arm through {} preplan poses ({} done):",
+        todo.len(),
+        start
+    );
+    for j in 0..n {
+        let (lo, hi) = todo.iter().fold((f64::MAX, f64::MIN), |(lo, hi), q| {
+            (lo.min(q[j]), hi.max(q[j]))
+        });
+        println!(
+            "  joint {j}: {:.1}° … {:.1}°",
+            lo.to_degrees(),
+            hi.to_degrees()
+        );
+    }
+    if let Some(q) = todo.first() {
+        let deg: Vec<String> = q.iter().map(|x| format!("{:.1}", x.to_degrees())).collect();
+        println!("  first pose: [{}]°", deg.join(", "));
+    }
+    print!("Clear the workspace. Move the arm? [y/N] ");
+    std::io::stdout().flush().ok();
+    let mut line = String::new();
+    std::io::stdin()
+        .lock()
+        .read_line(&mut line)
+        .context("reading the confirmation from stdin")?;
+    if !matches!(line.trim().to_ascii_lowercase().as_str(), "y" | "yes") {
+        bail!("not confirmed: nothing moved (pass --yes to skip this question)");
+    }
+    Ok(())
+}
+
+fn coverage_line(pixels: &[[Vector2<f64>; 2]], plan_models: &[(u32, u32); 2]) -> String {
+    let mut parts = Vec::new();
+    for k in 0..2 {
+        let px: Vec<Vector2<f64>> = pixels.iter().map(|p| p[k]).collect();
+        let c = image_coverage(&px, plan_models[k], COVERAGE_GRID);
+        parts.push(format!(
+            "{} {:.0} % of cells, hull {:.0} %",
+            SIDES[k],
+            100.0 * c.cell_fraction,
+            100.0 * c.hull_area_fraction
+        ));
+    }
+    parts.join("; ")
+}
+
+/// Run the command.
+pub fn run(args: Args) -> Result<()> {
+    let (dir, resume) = match (&args.resume, &args.out) {
+        (Some(Some(d)), _) => (d.clone(), true),
+        (Some(None), Some(d)) => (d.clone(), true),
+        (Some(None), None) => bail!("--resume needs the run folder: --resume DIR or --out DIR"),
+        (None, Some(d)) => (d.clone(), false),
+        (None, None) => (default_out(), false),
+    };
+    let old_plan = if resume {
+        Some(Plan::read(&dir)?)
+    } else {
+        None
+    };
+    let loaded = rig_of_run(args.rig.as_deref(), old_plan.as_ref())?;
+    let rig = &loaded.rig;
+    let hw = open_rig(
+        &loaded,
+        &OpenOptions {
+            force_oracle: args.oracle,
+        },
+    )?;
+    let sizes = [
+        image_size(&hw.nominal_models[0]),
+        image_size(&hw.nominal_models[1]),
+    ];
+    let dataset = dir.join(DATASET_FILE);
+
+    let (plan, writer, done) = if let Some(plan) = old_plan {
+        if plan.rig_name != rig.name {
+            bail!(
+                "the run in {} was made for rig '{}', not '{}'",
+                dir.display(),
+                plan.rig_name,
+                rig.name
+            );
+        }
+        if plan
+            .poses_rad
+            .iter()
+            .any(|q| q.len() != hw.kinematics.chain.dof())
+        {
+            bail!(
+                "the plan's poses do not have the rig's {} joints",
+                hw.kinematics.chain.dof()
+            );
+        }
+        let (writer, records) = if dataset.exists() {
+            DatasetWriter::append(&dataset)?
+        } else {
+            (DatasetWriter::create(&dataset)?, Vec::new())
+        };
+        let done = done_of(&records, &plan, &dataset)?;
+        (plan, writer, done)
+    } else {
+        if dataset.exists() {
+            bail!(
+                "{} already holds a dataset: continue it with --resume, or choose another --out",
+                dir.display()
+            );
+        }
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let settings = plan_settings(
+            matches!(hw.cameras, RigCameras::Mock(_)),
+            args.poses.unwrap_or(rig.hips.preplan_poses),
+            args.candidates,
+        );
+        let chosen = make_plan(&hw.kinematics, &hw.nominal_models, &hw.safety, &settings)?;
+        let plan = Plan {
+            rig_name: rig.name.clone(),
+            rig_file: loaded
+                .path
+                .as_ref()
+                .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()))
+                .map(|p| p.display().to_string()),
+            settings,
+            poses_rad: chosen.iter().map(|c| c.0.clone()).collect(),
+            predicted_px: chosen
+                .iter()
+                .map(|c| [[c.1[0].x, c.1[0].y], [c.1[1].x, c.1[1].y]])
+                .collect(),
+        };
+        plan.write(&dir)?;
+        (plan, DatasetWriter::create(&dataset)?, Vec::new())
+    };
+    let predicted: Vec<[Vector2<f64>; 2]> = plan
+        .predicted_px
+        .iter()
+        .map(|p| {
+            [
+                Vector2::new(p[0][0], p[0][1]),
+                Vector2::new(p[1][0], p[1][1]),
+            ]
+        })
+        .collect();
+    println!(
+        "hips calibrate on '{}' ({}): {} preplan poses, planned image coverage: {}",
+        rig.name,
+        hw.description,
+        plan.poses_rad.len(),
+        coverage_line(&predicted, &sizes)
+    );
+    let start = done.len();
+    if start > 0 {
+        println!("  resuming after {start} recorded poses");
+    }
+    confirm_motion(&hw, &plan, start, args.yes)?;
+
+    let state = RecordState::default();
+    {
+        let flag = state.interrupted.clone();
+        // A second handler cannot be installed in one process; then Ctrl-C just kills it
+        // (the dataset is flushed per sample either way).
+        if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)) {
+            tracing::warn!("Ctrl-C handler not installed: {e}");
+        }
+    }
+    state.preplan_recorded.store(start, Ordering::SeqCst);
+    let progress = ProgressBar::new(plan.poses_rad.len() as u64);
+    if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} poses {eta}") {
+        progress.set_style(style.progress_chars("=> "));
+    }
+    progress.set_message("preplan");
+    progress.set_position(start as u64);
+
+    let (mut hips_loop, _truth) = hw.into_loop();
+    hips_loop.set_observer(recording_observer(
+        writer,
+        progress.clone(),
+        state.clone(),
+        args.stop_after,
+    ));
+    let run = hips_loop.resume_preplan(&plan.poses_rad, done);
+    hips_loop.clear_observer();
+    progress.finish_and_clear();
+    if let Err(e) = run {
+        if let Err(stop) = hips_loop.arm.stop() {
+            eprintln!("warning: stopping the arm failed: {stop}");
+        }
+        let n = state.preplan_recorded.load(Ordering::SeqCst);
+        let how = format!(
+            "{n} of {} poses are recorded in {}; go on with `hips calibrate --resume {}`",
+            plan.poses_rad.len(),
+            dataset.display(),
+            dir.display()
+        );
+        if state.interrupted.load(Ordering::SeqCst) {
+            bail!("interrupted: the arm is stopped. {how}");
+        }
+        return Err(anyhow::Error::new(e).context(format!("calibration stopped. {how}")));
+    }
+    let fits = hips_loop.static_fit().context("the Static fit")?;
+    let samples = hips_loop.samples_of(hips_loop.preplan())?;
+    let extra = json!({
+        "command": "calibrate",
+        "rig": rig.name,
+        "run_dir": dir.display().to_string(),
+        "preplan_poses": plan.poses_rad.len(),
+        "fit": rig.hips.fit,
+    });
+    let (doc, text) =
+        write_fit_report(&dir, "hips calibrate: Static HIPS", &fits, &samples, extra)?;
+    if let Some(p) = &args.json {
+        std::fs::write(p, serde_json::to_string_pretty(&doc)?)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    println!("{text}  wrote {}", dir.display());
+    Ok(())
+}
