@@ -5,12 +5,14 @@
 
 use std::path::Path;
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{Context, Result};
 use hips::camera::{CameraModel, ModelFile, ModelKind};
 use hips::coverage::{image_coverage, ImageCoverage};
 use hips::estimate::{FitResult, Sample};
 use nalgebra::Vector2;
 use plotters::prelude::*;
+
+use crate::plot::{plot_err, write_png};
 use serde_json::{json, Value};
 
 /// The image grid coverage is counted on (columns, rows).
@@ -128,72 +130,66 @@ pub fn report_text(
     out
 }
 
-fn plot_err<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> anyhow::Error + '_ {
-    move |e| anyhow!("plotting {what}: {e:?}")
-}
-
 /// The paper's Fig. 7/11 for one camera: observed fiducial pixels (dots) and the fitted
 /// model's predictions of the nominal FK points (crosses), joined by their residual, over the
 /// whole image (v down as in the image).
 pub fn residual_plot(path: &Path, title: &str, samples: &[Sample], fit: &FitResult) -> Result<()> {
     let (w, h) = image_size(&fit.model);
     let (w, h) = (f64::from(w.max(1)), f64::from(h.max(1)));
-    let root = BitMapBackend::new(path, (800, 640)).into_drawing_area();
-    root.fill(&WHITE).map_err(plot_err("background"))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d(-0.5f64..w - 0.5, h - 0.5..-0.5f64)
-        .map_err(plot_err("axes"))?;
-    chart
-        .configure_mesh()
-        .x_desc("u (px)")
-        .y_desc("v (px)")
-        .draw()
-        .map_err(plot_err("mesh"))?;
     let observed: Vec<(f64, f64)> = samples.iter().map(|s| (s.pixel.x, s.pixel.y)).collect();
     let predicted: Vec<Option<(f64, f64)>> = samples
         .iter()
         .zip(&fit.residuals_px)
         .map(|(s, r)| r.map(|r| (s.pixel.x + r.x, s.pixel.y + r.y)))
         .collect();
-    let red = RGBColor(214, 39, 40);
-    let blue = RGBColor(31, 119, 180);
-    chart
-        .draw_series(
-            observed
-                .iter()
-                .zip(&predicted)
-                .filter_map(|(o, p)| p.map(|p| PathElement::new(vec![*o, p], BLACK.mix(0.6)))),
-        )
-        .map_err(plot_err("residuals"))?;
-    chart
-        .draw_series(observed.iter().map(|p| Circle::new(*p, 3, blue.filled())))
-        .map_err(plot_err("observed"))?
-        .label("observed")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, blue.filled()));
-    chart
-        .draw_series(
-            predicted
-                .iter()
-                .flatten()
-                .map(|p| Cross::new(*p, 4, red.stroke_width(1))),
-        )
-        .map_err(plot_err("predicted"))?
-        .label("predicted (fitted model, nominal FK)")
-        .legend(move |(x, y)| Cross::new((x + 10, y), 4, red.stroke_width(1)));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(plot_err("legend"))?;
-    root.present()
-        .map_err(|e| anyhow!("writing {}: {e:?}", path.display()))?;
-    Ok(())
+    write_png(path, (800, 640), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(-0.5f64..w - 0.5, h - 0.5..-0.5f64)
+            .map_err(plot_err("axes"))?;
+        chart
+            .configure_mesh()
+            .x_desc("u (px)")
+            .y_desc("v (px)")
+            .draw()
+            .map_err(plot_err("mesh"))?;
+        let red = RGBColor(214, 39, 40);
+        let blue = RGBColor(31, 119, 180);
+        chart
+            .draw_series(
+                observed
+                    .iter()
+                    .zip(&predicted)
+                    .filter_map(|(o, p)| p.map(|p| PathElement::new(vec![*o, p], BLACK.mix(0.6)))),
+            )
+            .map_err(plot_err("residuals"))?;
+        chart
+            .draw_series(observed.iter().map(|p| Circle::new(*p, 3, blue.filled())))
+            .map_err(plot_err("observed"))?
+            .label("observed")
+            .legend(move |(x, y)| Circle::new((x + 10, y), 3, blue.filled()));
+        chart
+            .draw_series(
+                predicted
+                    .iter()
+                    .flatten()
+                    .map(|p| Cross::new(*p, 4, red.stroke_width(1))),
+            )
+            .map_err(plot_err("predicted"))?
+            .label("predicted (fitted model, nominal FK)")
+            .legend(move |(x, y)| Cross::new((x + 10, y), 4, red.stroke_width(1)));
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(plot_err("legend"))?;
+        Ok(())
+    })
 }
 
 /// Write everything of a fit into `dir`: models, `report.json`, `report.txt`, both plots.
