@@ -25,7 +25,7 @@ fn demo_oracle_places_the_tool_and_writes_the_run_folder() {
     let get = |k: &str| doc[k].as_f64().unwrap_or(f64::NAN);
     let final_mm = get("final_error_mm");
     let standard_mm = get("flight_standard_error_mm");
-    // Measured: on-line 4.5 mm, flight standard 18.3 mm (seed 1, 0.25° backlash, drift).
+    // Measured: on-line 4.3 mm, static 4.8 mm, flight standard 18.3 mm (seed 1, target 30).
     assert!(
         final_mm.is_finite() && final_mm < 8.0,
         "final error {final_mm} mm"

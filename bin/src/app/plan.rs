@@ -137,7 +137,11 @@ pub fn make_plan(
 
 /// The plan settings of a rig: `poses` poses from `candidates` Halton candidates, 20 px inside
 /// the image borders; the mock cameras' tag is a printed plate facing −x of the flange, kept
-/// within 55° of both cameras (real fiducials' face directions are not in the rig file).
+/// within 55° of both cameras (real fiducials' face directions are not in the rig file). With
+/// the mock's ±180° joint limits this also keeps the preplan to arm configurations like those
+/// of the approach (no poses reaching backwards or wrist-flipped), which matters: the Static fit
+/// absorbs the kinematic error of the configurations it saw (oracle demo, grid targets 5, 18,
+/// 30, 36, 48: Static HIPS 2.5–6.3 mm with it, 5.9–17.3 mm without).
 pub fn plan_settings(rendered_mock_tag: bool, poses: usize, candidates: usize) -> PlanSettings {
     PlanSettings {
         poses,

@@ -236,7 +236,7 @@ pub fn run(args: Args) -> Result<()> {
         }
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let settings = plan_settings(
-            matches!(hw.cameras, RigCameras::Mock(_)),
+            matches!(hw.cameras, RigCameras::Mock(_) | RigCameras::Oracle(_)),
             args.poses.unwrap_or(rig.hips.preplan_poses),
             args.candidates,
         );

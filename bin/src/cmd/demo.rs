@@ -157,7 +157,8 @@ pub fn run(args: Args) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let writer = DatasetWriter::create(&out.join("samples.jsonl"))?;
 
-    let settings = plan_settings(!oracle, rig.hips.preplan_poses, args.candidates);
+    // The simulated fiducial is the tag plate with the oracle too: the same poses either way.
+    let settings = plan_settings(true, rig.hips.preplan_poses, args.candidates);
     let poses: Vec<Vec<f64>> =
         make_plan(&hw.kinematics, &hw.nominal_models, &hw.safety, &settings)?
             .into_iter()
