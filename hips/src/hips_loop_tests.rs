@@ -305,7 +305,9 @@ fn observer_sees_every_observation_as_it_happens_and_can_stop_the_loop() {
 
     let w = world();
     let mut hips = make_loop(&w);
-    let seen: Arc<Mutex<Vec<(EventKind, Vec<f64>, bool)>>> = Arc::default();
+    // (kind, goal, seen in both images) per reported observation.
+    type Log = Arc<Mutex<Vec<(EventKind, Vec<f64>, bool)>>>;
+    let seen: Log = Arc::default();
     let log = seen.clone();
     hips.set_observer(Box::new(move |e| {
         let mut log = log.lock().unwrap();

@@ -81,13 +81,17 @@ fn inside(q: &Vector2<f64>, size: (u32, u32), margin: f64) -> bool {
         && q.y <= f64::from(size.1) - 0.5 - margin
 }
 
+/// One chosen pose: joint goals (rad) and the fiducial pixels the nominal models predict there,
+/// left and right (px).
+pub type PlannedPose = (Vec<f64>, [Vector2<f64>; 2]);
+
 /// Choose the preplan poses of a rig.
 pub fn make_plan(
     kinematics: &ChainKinematics,
     nominal: &[CameraModel; 2],
     safety: &SafetyLimits,
     settings: &PlanSettings,
-) -> Result<Vec<(Vec<f64>, [Vector2<f64>; 2])>> {
+) -> Result<Vec<PlannedPose>> {
     let chain = &kinematics.chain;
     let limits: Vec<(f64, f64)> = chain
         .joints()
