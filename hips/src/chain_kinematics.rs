@@ -18,7 +18,9 @@ pub struct ChainKinematics {
 }
 
 impl ChainKinematics {
-    /// A chain with IK options.
+    /// A chain with IK options. [`Kinematics::inverse`] refuses targets whose solution is near
+    /// a singularity (condition number above `ik.singular_condition`) with
+    /// [`HipsError::NearSingular`].
     pub fn new(chain: Chain, ik: IkOptions) -> Self {
         Self { chain, ik }
     }
@@ -49,7 +51,15 @@ impl Kinematics for ChainKinematics {
             }
             opts.orientation = Some(OrientationConstraint::ToolAxis(Unit::new_normalize(*a)));
         }
-        Ok(self.chain.solve_ik(target_m, seed, &opts)?.q)
+        let solution = self.chain.solve_ik(target_m, seed, &opts)?;
+        if solution.near_singular {
+            return Err(HipsError::NearSingular {
+                target_m: [target_m[0], target_m[1], target_m[2]],
+                condition: solution.condition,
+                limit: opts.singular_condition,
+            });
+        }
+        Ok(solution.q)
     }
 }
 
@@ -72,5 +82,30 @@ mod tests {
         let bad = Vector3::new(f64::NAN, 0.0, 1.0);
         assert!(k.inverse(&t, Some(&bad), &q).is_err());
         assert!(k.inverse(&Vector3::new(3.0, 0.0, 0.0), None, &q).is_err());
+    }
+
+    #[test]
+    fn near_singular_target_is_refused_with_the_condition() {
+        // Fully stretched paper arm (reach 0.75 m): the arm could get there, but the Jacobian
+        // is near rank-deficient, so the target is refused, naming the condition number.
+        let k = ChainKinematics::new(Chain::paper_arm(), IkOptions::default());
+        let e = k
+            .inverse(
+                &Vector3::new(0.7499999, 0.0, 0.0),
+                None,
+                &[0.0, 0.1, 0.1, 0.1],
+            )
+            .unwrap_err();
+        match &e {
+            HipsError::NearSingular {
+                condition, limit, ..
+            } => assert!(condition > limit, "{e}"),
+            other => panic!("expected NearSingular, got {other}"),
+        }
+        assert!(e.to_string().contains("condition number"), "{e}");
+        // A well-conditioned target is solved with the same options.
+        let t = Vector3::new(0.45, 0.1, 0.2);
+        let q = k.inverse(&t, None, &[0.0; 4]).unwrap();
+        assert!((k.chain.tool_position(&q).unwrap() - t).norm() < 1e-6);
     }
 }

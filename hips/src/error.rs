@@ -166,6 +166,34 @@ pub enum HipsError {
         /// requested branch`, or the solver's best residual.
         reason: String,
     },
+    /// A target the IK reaches only near a singular configuration, where a small error in the
+    /// target becomes a large joint motion; refused rather than commanded.
+    #[error(
+        "target ({:.4}, {:.4}, {:.4}) m is near a singularity: Jacobian condition number {condition:.3e} exceeds {limit:.3e}",
+        target_m[0], target_m[1], target_m[2]
+    )]
+    NearSingular {
+        /// The target, in the chain's world frame (m).
+        target_m: [f64; 3],
+        /// Condition number of the task Jacobian at the solution.
+        condition: f64,
+        /// The largest condition number allowed (`IkOptions::singular_condition`).
+        limit: f64,
+    },
+    /// A commanded pose whose nominal fiducial position lies outside the allowed workspace box;
+    /// refused before anything is sent.
+    #[error(
+        "goal puts the fiducial at ({:.4}, {:.4}, {:.4}) m, outside the workspace [{:.4}, {:.4}] × [{:.4}, {:.4}] × [{:.4}, {:.4}] m",
+        point_m[0], point_m[1], point_m[2], min_m[0], max_m[0], min_m[1], max_m[1], min_m[2], max_m[2]
+    )]
+    OutsideWorkspace {
+        /// Nominal fiducial position of the goal (m, world).
+        point_m: [f64; 3],
+        /// Lower corner of the workspace (m, world).
+        min_m: [f64; 3],
+        /// Upper corner of the workspace (m, world).
+        max_m: [f64; 3],
+    },
     /// A kinematic chain description that cannot be used.
     #[error("invalid kinematic chain: {field}: {reason}")]
     InvalidChain {

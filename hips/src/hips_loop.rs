@@ -117,6 +117,18 @@ pub struct HipsLoop<A, C, T, K> {
     fits: Option<[FitResult; 2]>,
 }
 
+/// Refuse a joint reading with a NaN or infinite value (a driver or encoder fault), naming the
+/// joint and when it was read.
+fn finite_reading(joints: Vec<f64>, when: &str) -> Result<Vec<f64>> {
+    match joints.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+        Some((i, x)) => Err(HipsError::NotFinite {
+            what: format!("joint {i} read back {when}"),
+            value: *x,
+        }),
+        None => Ok(joints),
+    }
+}
+
 fn hw<E: std::error::Error + Send + Sync + 'static>(what: String) -> impl FnOnce(E) -> HipsError {
     move |e| HipsError::Hardware {
         what,
@@ -209,9 +221,11 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             });
         }
         let timeout = self.settings.move_timeout;
-        self.arm
+        let joints = self
+            .arm
             .move_to(goal, timeout)
-            .map_err(hw(format!("moving {what}")))
+            .map_err(hw(format!("moving {what}")))?;
+        finite_reading(joints, &format!("after moving {what}"))
     }
 
     /// Run the preplanned trajectory: move to each pose, read the joints back, observe.
@@ -284,10 +298,12 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         }
         let planner = self.settings.planner;
         let axis = self.settings.tool_axis;
-        let mut current = self
-            .arm
-            .read_joints()
-            .map_err(hw("reading the joints before the approach".to_string()))?;
+        let mut current = finite_reading(
+            self.arm
+                .read_joints()
+                .map_err(hw("reading the joints before the approach".to_string()))?,
+            "before the approach",
+        )?;
         let mut estimate = target.resolve([est[0].model(), est[1].model()])?;
         let standoff = planner.standoff(estimate.frame.as_ref())?;
         // Go to the start of the approach, T̂ + d·s, without sampling.

@@ -297,3 +297,66 @@ fn noisy_loop_beats_the_flight_standard() {
         "{p:?}"
     );
 }
+
+/// An arm whose joint reading after move `on_move` has a NaN (an encoder or driver fault).
+struct NanReading {
+    inner: MockArm,
+    on_move: usize,
+    moves: usize,
+}
+impl Arm for NanReading {
+    type Error = MockError;
+    fn joint_count(&self) -> usize {
+        self.inner.joint_count()
+    }
+    fn read_joints(&mut self) -> std::result::Result<Vec<f64>, MockError> {
+        self.inner.read_joints()
+    }
+    fn move_to(
+        &mut self,
+        goal: &[f64],
+        timeout: Duration,
+    ) -> std::result::Result<Vec<f64>, MockError> {
+        let mut q = self.inner.move_to(goal, timeout)?;
+        if self.moves == self.on_move {
+            q[1] = f64::NAN;
+        }
+        self.moves += 1;
+        Ok(q)
+    }
+    fn stop(&mut self) -> std::result::Result<(), MockError> {
+        Ok(())
+    }
+}
+
+#[test]
+fn a_nan_joint_reading_is_refused_naming_the_joint_and_the_move() {
+    let w = world();
+    let truth = [left_truth(), right_truth()];
+    let arm = NanReading {
+        inner: MockArm(w.clone()),
+        on_move: 2,
+        moves: 0,
+    };
+    let mut hips = HipsLoop::new(
+        arm,
+        MockCameras,
+        MockTracker(w.clone(), truth.clone()),
+        Gantry,
+        LoopSettings::default(),
+    )
+    .with_nominal_models(truth);
+    let e = hips.run_preplan(&preplan_poses()).unwrap_err();
+    match &e {
+        HipsError::NotFinite { what, value } => {
+            assert!(value.is_nan());
+            assert!(
+                what.contains("joint 1") && what.contains("preplan pose 2"),
+                "{what}"
+            );
+        }
+        other => panic!("expected NotFinite, got {other}"),
+    }
+    // The two good observations are kept; nothing was sampled at the bad reading.
+    assert_eq!(hips.preplan().len(), 2);
+}

@@ -18,6 +18,7 @@ pub mod hardware;
 pub mod hips_loop;
 pub mod kinematics;
 pub mod planner;
+pub mod safety;
 pub mod target;
 pub mod target_frame;
 pub mod uncertainty;

@@ -226,3 +226,66 @@ fn online_refit_weights_the_newest_samples() {
     assert!(est.add(bad).is_err());
     assert_eq!(est.transition_len(), 20);
 }
+
+#[test]
+fn online_refit_on_degenerate_data_is_refused_and_keeps_the_old_model() {
+    // An on-line estimator whose samples all lie on one line (a preplan that never left a
+    // straight path, and a transition sample on the same line): the refit is refused as
+    // degenerate, and the current model and the last fit stay what they were.
+    let truth = left_truth();
+    let start = perturbed(&truth);
+    let a = workspace_points(1, 3)[0];
+    let on_line = |i: usize| {
+        let p = a + Vector3::new(0.01, 0.005, 0.002) * i as f64;
+        Sample::new(p, truth.project(&p).unwrap())
+    };
+    let pre: Vec<Sample> = (0..20).map(on_line).collect();
+    let mut est = OnlineEstimator::new(
+        pre,
+        start.clone(),
+        WeightPolicy::paper(),
+        FitOptions::default(),
+    )
+    .unwrap();
+    est.add(on_line(20)).unwrap();
+    let e = est.refit().unwrap_err();
+    assert!(matches!(e, HipsError::DegenerateData { .. }), "{e}");
+    assert!(e.to_string().contains("line"), "{e}");
+    assert_eq!(est.model(), &start);
+    assert!(est.last_fit().is_none());
+    // Too few samples: also refused, model kept.
+    let mut few = OnlineEstimator::new(
+        (0..3).map(on_line).collect(),
+        start.clone(),
+        WeightPolicy::paper(),
+        FitOptions::default(),
+    )
+    .unwrap();
+    assert!(matches!(few.refit(), Err(HipsError::DegenerateData { .. })));
+    assert_eq!(few.model(), &start);
+    // A non-finite transition sample is refused with its place, before any fit.
+    let mut nan = on_line(21);
+    nan.pixel.x = f64::NAN;
+    let e = est.add(nan).unwrap_err();
+    assert!(e.to_string().contains("transition"), "{e}");
+    assert_eq!(est.transition_len(), 1);
+}
+
+#[test]
+fn coplanar_points_are_refused_when_intrinsics_are_fitted() {
+    // A preplan whose fiducial positions all lie in one plane cannot separate the focal
+    // length from the distance: refused, naming the plane.
+    let truth = left_truth();
+    let a = workspace_points(1, 4)[0];
+    let (u, v) = (
+        Vector3::new(0.02, 0.0, 0.01),
+        Vector3::new(0.0, 0.02, 0.003),
+    );
+    let plane: Vec<Sample> = (0..6)
+        .flat_map(|i| (0..6).map(move |j| a + u * i as f64 + v * j as f64))
+        .map(|p| Sample::new(p, truth.project(&p).unwrap()))
+        .collect();
+    let e = static_fit(&plane, Some(&truth), &FitOptions::default()).unwrap_err();
+    assert!(matches!(e, HipsError::DegenerateData { .. }), "{e}");
+    assert!(e.to_string().contains("plane"), "{e}");
+}

@@ -1,0 +1,284 @@
+//! A guard between the HIPS loop (or any command) and an [`Arm`]: every goal is checked —
+//! length, finite values, joint limits, and the nominal fiducial position inside a workspace
+//! box — and refused before anything is sent to the arm.
+//!
+//! Units: joint angles in radians (nominal convention), workspace corners in metres in the
+//! world (arm base) frame. The joint speed limit is not a per-goal check: it bounds the
+//! profile velocity the driver is configured with (see the rig file's `safety` section).
+
+use std::time::Duration;
+
+use nalgebra::Vector3;
+
+use crate::error::{HipsError, Result};
+use crate::hardware::Arm;
+use crate::planner::Kinematics;
+
+/// What a goal must satisfy before it is sent.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SafetyLimits {
+    /// Joint limits `(min, max)` per joint (rad), in chain order.
+    pub joint_limits_rad: Vec<(f64, f64)>,
+    /// Lower corner of the allowed workspace for the fiducial (m, world).
+    pub workspace_min_m: Vector3<f64>,
+    /// Upper corner of the allowed workspace for the fiducial (m, world).
+    pub workspace_max_m: Vector3<f64>,
+}
+
+impl SafetyLimits {
+    /// Check the limits themselves: finite, ordered.
+    pub fn validate(&self) -> Result<()> {
+        for (j, (lo, hi)) in self.joint_limits_rad.iter().enumerate() {
+            for (what, v) in [("min", lo), ("max", hi)] {
+                if v.is_nan() {
+                    return Err(HipsError::NotFinite {
+                        what: format!("safety joint_limits_rad[{j}].{what}"),
+                        value: *v,
+                    });
+                }
+            }
+            if lo > hi {
+                return Err(HipsError::InvalidSetting {
+                    what: format!("safety joint_limits_rad[{j}]"),
+                    reason: format!("min {lo} rad is above max {hi} rad"),
+                });
+            }
+        }
+        for k in 0..3 {
+            let (lo, hi) = (self.workspace_min_m[k], self.workspace_max_m[k]);
+            for (what, v) in [("workspace_min_m", lo), ("workspace_max_m", hi)] {
+                if !v.is_finite() {
+                    return Err(HipsError::NotFinite {
+                        what: format!("safety {what}[{k}]"),
+                        value: v,
+                    });
+                }
+            }
+            if lo >= hi {
+                return Err(HipsError::InvalidSetting {
+                    what: format!("safety workspace_min_m[{k}]"),
+                    reason: format!("{lo} m is not below workspace_max_m[{k}] = {hi} m"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Check one goal (rad) against the limits, with `kinematics` giving its nominal fiducial
+    /// position. Nothing is sent anywhere.
+    pub fn check_goal<K: Kinematics>(&self, kinematics: &K, goal_rad: &[f64]) -> Result<()> {
+        if goal_rad.len() != self.joint_limits_rad.len() {
+            return Err(HipsError::JointCount {
+                what: "goal".into(),
+                expected: self.joint_limits_rad.len(),
+                got: goal_rad.len(),
+            });
+        }
+        for (j, (g, (lo, hi))) in goal_rad.iter().zip(&self.joint_limits_rad).enumerate() {
+            if !g.is_finite() {
+                return Err(HipsError::NotFinite {
+                    what: format!("goal joint {j}"),
+                    value: *g,
+                });
+            }
+            if g < lo || g > hi {
+                return Err(HipsError::JointLimit {
+                    joint: format!("{j}"),
+                    value_rad: *g,
+                    lower_rad: *lo,
+                    upper_rad: *hi,
+                });
+            }
+        }
+        let p = kinematics.fiducial_position(goal_rad)?;
+        let inside =
+            (0..3).all(|k| p[k] >= self.workspace_min_m[k] && p[k] <= self.workspace_max_m[k]);
+        if !inside {
+            return Err(HipsError::OutsideWorkspace {
+                point_m: [p[0], p[1], p[2]],
+                min_m: [
+                    self.workspace_min_m[0],
+                    self.workspace_min_m[1],
+                    self.workspace_min_m[2],
+                ],
+                max_m: [
+                    self.workspace_max_m[0],
+                    self.workspace_max_m[1],
+                    self.workspace_max_m[2],
+                ],
+            });
+        }
+        Ok(())
+    }
+}
+
+/// An [`Arm`] that checks every goal against [`SafetyLimits`] before passing it on; a refused
+/// goal never reaches the wrapped arm. Errors of the wrapped arm come back as
+/// [`HipsError::Hardware`].
+pub struct SafeArm<A, K> {
+    arm: A,
+    kinematics: K,
+    limits: SafetyLimits,
+}
+
+impl<A: Arm, K: Kinematics> SafeArm<A, K> {
+    /// Guard `arm` with `limits`, using `kinematics` for the workspace check. The limits must
+    /// have one joint range per joint of the arm.
+    pub fn new(arm: A, kinematics: K, limits: SafetyLimits) -> Result<Self> {
+        limits.validate()?;
+        if limits.joint_limits_rad.len() != arm.joint_count() {
+            return Err(HipsError::JointCount {
+                what: "safety joint_limits_rad".into(),
+                expected: arm.joint_count(),
+                got: limits.joint_limits_rad.len(),
+            });
+        }
+        Ok(Self {
+            arm,
+            kinematics,
+            limits,
+        })
+    }
+
+    /// The wrapped arm.
+    pub fn inner(&self) -> &A {
+        &self.arm
+    }
+
+    /// The wrapped arm, mutably (for driver-specific calls such as a reboot).
+    pub fn inner_mut(&mut self) -> &mut A {
+        &mut self.arm
+    }
+
+    /// The limits in force.
+    pub fn limits(&self) -> &SafetyLimits {
+        &self.limits
+    }
+}
+
+fn hardware<E: std::error::Error + Send + Sync + 'static>(
+    what: &str,
+) -> impl FnOnce(E) -> HipsError + '_ {
+    move |e| HipsError::Hardware {
+        what: what.to_string(),
+        source: Box::new(e),
+    }
+}
+
+impl<A: Arm, K: Kinematics> Arm for SafeArm<A, K> {
+    type Error = HipsError;
+
+    fn joint_count(&self) -> usize {
+        self.arm.joint_count()
+    }
+
+    fn read_joints(&mut self) -> Result<Vec<f64>> {
+        self.arm
+            .read_joints()
+            .map_err(hardware("reading the joints"))
+    }
+
+    fn move_to(&mut self, goal_rad: &[f64], timeout: Duration) -> Result<Vec<f64>> {
+        self.limits.check_goal(&self.kinematics, goal_rad)?;
+        self.arm
+            .move_to(goal_rad, timeout)
+            .map_err(hardware("moving to a checked goal"))
+    }
+
+    fn stop(&mut self) -> Result<()> {
+        self.arm.stop().map_err(hardware("stopping"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("never")]
+    struct Never;
+
+    /// Records every goal it receives.
+    #[derive(Default)]
+    struct Recorder {
+        sent: Vec<Vec<f64>>,
+    }
+    impl Arm for Recorder {
+        type Error = Never;
+        fn joint_count(&self) -> usize {
+            2
+        }
+        fn read_joints(&mut self) -> std::result::Result<Vec<f64>, Never> {
+            Ok(self.sent.last().cloned().unwrap_or(vec![0.0; 2]))
+        }
+        fn move_to(&mut self, g: &[f64], _t: Duration) -> std::result::Result<Vec<f64>, Never> {
+            self.sent.push(g.to_vec());
+            Ok(g.to_vec())
+        }
+        fn stop(&mut self) -> std::result::Result<(), Never> {
+            Ok(())
+        }
+    }
+
+    /// A planar gantry: the fiducial is at (q0, q1, 0).
+    struct Gantry;
+    impl Kinematics for Gantry {
+        fn dof(&self) -> usize {
+            2
+        }
+        fn fiducial_position(&self, q: &[f64]) -> Result<Vector3<f64>> {
+            Ok(Vector3::new(q[0], q[1], 0.0))
+        }
+        fn inverse(
+            &self,
+            t: &Vector3<f64>,
+            _: Option<&Vector3<f64>>,
+            _: &[f64],
+        ) -> Result<Vec<f64>> {
+            Ok(vec![t[0], t[1]])
+        }
+    }
+
+    fn limits() -> SafetyLimits {
+        SafetyLimits {
+            joint_limits_rad: vec![(-1.0, 1.0), (-1.0, 1.0)],
+            workspace_min_m: Vector3::new(-0.5, -0.5, -0.1),
+            workspace_max_m: Vector3::new(0.5, 0.5, 0.1),
+        }
+    }
+
+    #[test]
+    fn goals_beyond_joint_limits_or_workspace_are_refused_before_sending() {
+        let mut arm = SafeArm::new(Recorder::default(), Gantry, limits()).unwrap();
+        let t = Duration::from_secs(1);
+        arm.move_to(&[0.2, -0.3], t).unwrap();
+        let e = arm.move_to(&[1.2, 0.0], t).unwrap_err();
+        assert!(
+            matches!(e, HipsError::JointLimit { value_rad, .. } if value_rad == 1.2),
+            "{e}"
+        );
+        let e = arm.move_to(&[0.8, 0.0], t).unwrap_err();
+        assert!(matches!(e, HipsError::OutsideWorkspace { .. }), "{e}");
+        assert!(e.to_string().contains("0.8000"), "{e}");
+        let e = arm.move_to(&[f64::NAN, 0.0], t).unwrap_err();
+        assert!(e.to_string().contains("goal joint 0"), "{e}");
+        let e = arm.move_to(&[0.0], t).unwrap_err();
+        assert!(matches!(e, HipsError::JointCount { got: 1, .. }), "{e}");
+        // Only the one good goal reached the arm.
+        assert_eq!(arm.inner().sent, vec![vec![0.2, -0.3]]);
+    }
+
+    #[test]
+    fn bad_limits_are_refused() {
+        let mut l = limits();
+        l.workspace_min_m.x = 0.6;
+        assert!(SafeArm::new(Recorder::default(), Gantry, l).is_err());
+        let mut l = limits();
+        l.workspace_max_m.z = f64::INFINITY;
+        let e = SafeArm::new(Recorder::default(), Gantry, l).err().unwrap();
+        assert!(e.to_string().contains("workspace_max_m[2]"), "{e}");
+        let mut l = limits();
+        l.joint_limits_rad.pop();
+        assert!(SafeArm::new(Recorder::default(), Gantry, l).is_err());
+    }
+}
