@@ -4,8 +4,10 @@ use clap::{Parser, Subcommand};
 
 mod app;
 mod cmd;
-mod rig;
 mod study;
+
+// The rig-file loader lives in the library target (`src/lib.rs`) so it can be fuzzed.
+use hips_bin::rig;
 
 /// HIPS: place a lab arm's tool to a millimetre with two USB cameras.
 #[derive(Debug, Parser)]

@@ -482,3 +482,92 @@ fn present_hook_ties_servos_to_a_model() {
         "{at:?}"
     );
 }
+
+#[test]
+fn port_lost_mid_run_errors_in_bounded_time_and_keeps_the_dataset() {
+    use hips::dataset::{read_dataset, DatasetWriter, Phase, SampleRecord};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("samples.jsonl");
+    let (emu, mut arm) = connect4();
+    let mut w = DatasetWriter::create(&path).unwrap();
+    let goals = [
+        [0.1, 0.0, 0.0, 0.0],
+        [0.1, 0.1, 0.0, 0.0],
+        [0.1, 0.1, 0.1, 0.0],
+    ];
+    let mut written = Vec::new();
+    for (i, g) in goals.iter().enumerate() {
+        let joints = arm.move_to(g, Duration::from_secs(5)).unwrap();
+        let r = SampleRecord {
+            index: i,
+            phase: Phase::Preplan,
+            goal_rad: g.to_vec(),
+            joints_rad: joints,
+            left_px: Some([100.0 + i as f64, 200.0]),
+            right_px: None,
+            time_s: i as f64,
+            note: String::new(),
+        };
+        w.write(&r).unwrap();
+        written.push(r);
+    }
+    // The adapter is unplugged during the run: the next move fails within a bounded time.
+    emu.stop();
+    let t = Instant::now();
+    let err = arm
+        .move_to(&[0.2, 0.2, 0.2, 0.2], Duration::from_secs(5))
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            DriverError::PortLost { .. } | DriverError::NoReply { .. }
+        ),
+        "{err}"
+    );
+    assert!(t.elapsed() < Duration::from_secs(2), "{:?}", t.elapsed());
+    // Every sample written before the loss is in the file, intact.
+    drop(w);
+    assert_eq!(read_dataset(&path).unwrap(), written);
+}
+
+#[test]
+fn partial_and_bad_header_replies_are_retried_then_reported() {
+    let (emu, mut arm) = connect4();
+    // One reply cut short, one with a broken header: the retries get the right values.
+    let before = arm.read_joints().unwrap();
+    emu.inject(Fault::TruncateReplies {
+        id: Some(2),
+        count: 1,
+    });
+    assert_eq!(arm.read_joints().unwrap(), before);
+    emu.inject(Fault::BadHeaderReplies {
+        id: Some(3),
+        count: 1,
+    });
+    assert_eq!(arm.read_joints().unwrap(), before);
+    // Every attempt cut short or unreadable: a clear error naming the servo, in bounded time,
+    // never a value.
+    for fault in [
+        Fault::TruncateReplies {
+            id: Some(2),
+            count: 100,
+        },
+        Fault::BadHeaderReplies {
+            id: Some(2),
+            count: 100,
+        },
+    ] {
+        emu.inject(fault);
+        let t = Instant::now();
+        let err = arm.read_joints().unwrap_err();
+        assert!(
+            matches!(
+                &err,
+                DriverError::NoReply { id: 2, .. } | DriverError::BadReply { id: 2, .. }
+            ),
+            "{err}"
+        );
+        assert!(t.elapsed() < Duration::from_secs(1), "{:?}", t.elapsed());
+        emu.bus().clear_faults();
+    }
+}

@@ -251,6 +251,16 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
         0.1,
         1000.0,
     )?;
+    if rig.arm.profile_velocity_deg_s > s.max_joint_speed_deg_s {
+        return Err(c.err(
+            "arm.profile_velocity_deg_s",
+            rig.arm.profile_velocity_deg_s,
+            &format!(
+                "must not exceed safety.max_joint_speed_deg_s = {}",
+                s.max_joint_speed_deg_s
+            ),
+        ));
+    }
 
     let m = &rig.mock;
     for (k, v) in m.link_error_mm.iter().enumerate() {
@@ -321,6 +331,20 @@ mod tests {
             "[arm]\ndriver = \"dynamixel\"\n[[arm.joints]]\nid = 1\n[[arm.joints]]\nid = 1\n";
         let e = parse(text, "r.toml").unwrap_err();
         assert!(e.to_string().contains("arm.joints[1].id"), "{e}");
+    }
+
+    #[test]
+    fn a_profile_velocity_above_the_speed_limit_is_refused() {
+        let text = "[arm]\nprofile_velocity_deg_s = 90.0\n[safety]\nmax_joint_speed_deg_s = 60.0\n";
+        let e = parse(text, "r.toml").unwrap_err().to_string();
+        assert!(
+            e.contains("r.toml")
+                && e.contains("arm.profile_velocity_deg_s")
+                && e.contains("max_joint_speed_deg_s = 60"),
+            "{e}"
+        );
+        let ok = "[arm]\nprofile_velocity_deg_s = 60.0\n[safety]\nmax_joint_speed_deg_s = 60.0\n";
+        assert!(parse(ok, "r.toml").is_ok());
     }
 
     #[test]

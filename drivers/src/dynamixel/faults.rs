@@ -84,6 +84,26 @@ mod tests {
     }
 
     #[test]
+    fn every_status_error_code_has_its_own_name() {
+        let names: Vec<&str> = (1..=7).map(status_error_name).collect();
+        assert_eq!(
+            names,
+            [
+                "result fail",
+                "instruction error",
+                "CRC error",
+                "data range error",
+                "data length error",
+                "data limit error",
+                "access error"
+            ]
+        );
+        // The alert bit (0x80) does not change the error number's name.
+        assert_eq!(status_error_name(0x82), "instruction error");
+        assert_eq!(status_error_name(9), "unknown error");
+    }
+
+    #[test]
     fn names_status_errors() {
         assert_eq!(status_error_name(6), "data limit error");
         assert_eq!(status_error_name(0x87), "access error");

@@ -181,6 +181,16 @@ impl ServoBus {
                     }
                     return_delay
                 }
+                ReplyFate::Truncate => {
+                    bytes.truncate(bytes.len() / 2);
+                    return_delay
+                }
+                ReplyFate::BadHeader => {
+                    if let Some(b) = bytes.get_mut(1) {
+                        *b = 0x00;
+                    }
+                    return_delay
+                }
                 ReplyFate::Delay(d) => return_delay + d,
                 ReplyFate::Send => return_delay,
             };

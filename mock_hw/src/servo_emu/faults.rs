@@ -1,4 +1,4 @@
-//! Fault injection: replies dropped, delayed or corrupted, servos that stop answering, and
+//! Fault injection: replies dropped, delayed, corrupted, cut short or with a broken header, servos that stop answering, and
 //! hardware alarms raised at a chosen emulator time.
 
 use std::time::Duration;
@@ -16,6 +16,20 @@ pub enum Fault {
     /// Send the next `count` replies with a wrong CRC.
     CorruptReplies {
         /// Servo whose replies are corrupted (`None`: any).
+        id: Option<u8>,
+        /// How many replies.
+        count: u32,
+    },
+    /// Send only the first half of the next `count` replies (a packet cut short).
+    TruncateReplies {
+        /// Servo whose replies are cut (`None`: any).
+        id: Option<u8>,
+        /// How many replies.
+        count: u32,
+    },
+    /// Send the next `count` replies with a broken header (`FF FF FD` → `FF 00 FD`).
+    BadHeaderReplies {
+        /// Servo whose replies get a bad header (`None`: any).
         id: Option<u8>,
         /// How many replies.
         count: u32,
@@ -57,6 +71,10 @@ pub enum ReplyFate {
     Drop,
     /// Sent with a broken CRC.
     Corrupt,
+    /// Only the first half sent.
+    Truncate,
+    /// Sent with a broken header.
+    BadHeader,
     /// Sent after an extra real-time delay.
     Delay(Duration),
 }
@@ -126,6 +144,14 @@ impl FaultPlan {
                     *count -= 1;
                     fate = ReplyFate::Corrupt;
                 }
+                Fault::TruncateReplies { id: t, count } if *count > 0 && matches(*t, id) => {
+                    *count -= 1;
+                    fate = ReplyFate::Truncate;
+                }
+                Fault::BadHeaderReplies { id: t, count } if *count > 0 && matches(*t, id) => {
+                    *count -= 1;
+                    fate = ReplyFate::BadHeader;
+                }
                 Fault::DelayReplies {
                     id: t,
                     count,
@@ -143,6 +169,8 @@ impl FaultPlan {
                 f,
                 Fault::DropReplies { count: 0, .. }
                     | Fault::CorruptReplies { count: 0, .. }
+                    | Fault::TruncateReplies { count: 0, .. }
+                    | Fault::BadHeaderReplies { count: 0, .. }
                     | Fault::DelayReplies { count: 0, .. }
             )
         });
