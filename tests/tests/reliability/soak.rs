@@ -197,6 +197,12 @@ fn core_error(e: MockError) -> HipsError {
             lower_rad: min_rad,
             upper_rad: max_rad,
         },
+        MockError::Unreachable { target_m, reason } => HipsError::Unreachable {
+            target_m,
+            // The closed-form IK of the paper arm says why, not how far.
+            distance_m: f64::NAN,
+            reason,
+        },
         other => HipsError::InvalidSetting {
             what: "nominal paper arm".into(),
             reason: other.to_string(),
