@@ -20,6 +20,7 @@ pub mod hips_loop;
 pub mod kinematics;
 pub mod planner;
 pub mod preplan;
+pub mod safety;
 pub mod target;
 pub mod target_frame;
 pub mod uncertainty;
