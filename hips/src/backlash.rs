@@ -13,9 +13,13 @@
 //! b_i = (measured_down − measured_up) − (encoder_down − encoder_up)
 //! ```
 //!
-//! ("down" = approached from above, moving in −angle; "up" = from below), with its standard error
-//! over the angles. The plain camera hysteresis (measured_down − measured_up) is reported too:
-//! an output-side encoder (as in Dynamixel X servos) already contains part of it.
+//! ("down" = approached from above, moving in −angle; "up" = from below). Its uncertainty is
+//! the larger of two estimates of the standard error of that mean: the spread of `b_i` over the
+//! angles, and the measured angles' own σ (from the triangulation covariance) propagated. The
+//! plain camera hysteresis (measured_down − measured_up) is reported too: an output-side
+//! encoder (as in Dynamixel X servos) already contains part of it.
+//!
+//! The run that produces the stops is [`crate::backlash_run`].
 
 use serde::{Deserialize, Serialize};
 
@@ -44,6 +48,9 @@ pub struct BacklashStop {
     pub encoder_rad: f64,
     /// The angle measured through the cameras (rad); `None` when the fiducial was not seen.
     pub measured_rad: Option<f64>,
+    /// 1σ of `measured_rad` from the triangulation covariance (rad), when known.
+    #[serde(default)]
+    pub measured_sigma_rad: Option<f64>,
 }
 
 /// The backlash estimate of one joint.
@@ -53,8 +60,13 @@ pub struct JointBacklash {
     pub joint: usize,
     /// Backlash not seen by the encoder (deg).
     pub backlash_deg: f64,
-    /// Standard error of `backlash_deg` over the test angles (deg); NaN with one angle.
+    /// 1σ of `backlash_deg` (deg): the larger of `spread_sigma_deg` and
+    /// `propagated_sigma_deg` (whichever is known); NaN when neither is.
     pub backlash_sigma_deg: f64,
+    /// Standard error of the mean of the per-angle values (deg); NaN with one angle.
+    pub spread_sigma_deg: f64,
+    /// σ of the mean propagated from the measured angles' σ (deg); NaN when a stop has none.
+    pub propagated_sigma_deg: f64,
     /// Hysteresis seen by the cameras alone (deg).
     pub camera_hysteresis_deg: f64,
     /// Hysteresis seen by the encoder alone (deg).
@@ -77,6 +89,7 @@ pub fn analyse(stops: &[BacklashStop]) -> Result<Vec<JointBacklash>> {
         let mut per_angle = Vec::new();
         let mut cam = Vec::new();
         let mut enc = Vec::new();
+        let mut var_sum = 0.0;
         let of_joint: Vec<&BacklashStop> = stops.iter().filter(|s| s.joint == j).collect();
         for up in of_joint.iter().filter(|s| s.approach == Approach::Up) {
             let Some(down) = of_joint
@@ -98,6 +111,10 @@ pub fn analyse(stops: &[BacklashStop]) -> Result<Vec<JointBacklash>> {
                     });
                 }
             }
+            var_sum += match (up.measured_sigma_rad, down.measured_sigma_rad) {
+                (Some(a), Some(b)) => a * a + b * b,
+                _ => f64::NAN,
+            };
             per_angle.push((up.goal_rad.to_degrees(), (c - e).to_degrees()));
             cam.push(c);
             enc.push(e);
@@ -111,15 +128,20 @@ pub fn analyse(stops: &[BacklashStop]) -> Result<Vec<JointBacklash>> {
         let n = per_angle.len() as f64;
         let b: Vec<f64> = per_angle.iter().map(|p| p.1).collect();
         let mean = b.iter().sum::<f64>() / n;
-        let sigma = if per_angle.len() > 1 {
+        let spread = if per_angle.len() > 1 {
             (b.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt()
         } else {
             f64::NAN
         };
+        let propagated = (var_sum.sqrt() / n).to_degrees();
+        // f64::max ignores a NaN operand; both NaN stays NaN.
+        let sigma = spread.max(propagated);
         out.push(JointBacklash {
             joint: j,
             backlash_deg: mean,
             backlash_sigma_deg: sigma,
+            spread_sigma_deg: spread,
+            propagated_sigma_deg: propagated,
             camera_hysteresis_deg: (cam.iter().sum::<f64>() / n).to_degrees(),
             encoder_hysteresis_deg: (enc.iter().sum::<f64>() / n).to_degrees(),
             pairs: per_angle.len(),
@@ -152,6 +174,7 @@ mod tests {
             approach,
             encoder_rad: goal,
             measured_rad: Some(truth + noise),
+            measured_sigma_rad: Some(1e-4),
         }
     }
 
@@ -169,6 +192,11 @@ mod tests {
         assert_eq!(r.len(), 2);
         assert!((r[0].backlash_deg - 0.25).abs() < 3.0 * r[0].backlash_sigma_deg + 1e-9);
         assert!(r[0].backlash_sigma_deg > 0.0);
+        assert!(r[0].backlash_sigma_deg >= r[0].spread_sigma_deg);
+        // σ 1e-4 rad per stop, 5 pairs: √(5·2·1e-8)/5 rad.
+        let prop = (5.0 * 2e-8f64).sqrt() / 5.0;
+        assert!((r[0].propagated_sigma_deg - prop.to_degrees()).abs() < 1e-12);
+        assert!((r[1].backlash_sigma_deg - prop.to_degrees()).abs() < 1e-12);
         assert!((r[1].backlash_deg - 0.9).abs() < 1e-9);
         assert_eq!(r[1].pairs, 5);
     }

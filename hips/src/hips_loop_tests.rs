@@ -297,3 +297,60 @@ fn noisy_loop_beats_the_flight_standard() {
         "{p:?}"
     );
 }
+
+#[test]
+fn target_moves_static_and_online_report_what_they_did() {
+    use crate::target_move::{execute_target_move, plan_target_move, MoveMode};
+    let w = world();
+    w.borrow_mut().noise_px = 0.3;
+    let mut hips = make_loop(&w);
+    let t = Target::Image([Vector2::new(300.0, 200.0), Vector2::new(250.0, 200.0)]);
+    // Without the calibration an On-Line move is refused before anything moves.
+    assert!(plan_target_move(&mut hips, &t, MoveMode::OnLine).is_err());
+    hips.run_preplan(&preplan_poses()).unwrap();
+    hips.static_fit().unwrap();
+
+    let target_true = Vector3::new(0.58, 0.04, 0.18);
+    let px = [
+        left_truth().project(&target_true).unwrap(),
+        right_truth().project(&target_true).unwrap(),
+    ];
+    let target = Target::Image(px);
+    let moves_before = w.borrow().moves;
+    let plan = plan_target_move(&mut hips, &target, MoveMode::Static).unwrap();
+    assert_eq!(
+        w.borrow().moves,
+        moves_before,
+        "planning must not move the arm"
+    );
+    assert_eq!(plan.steps, 0);
+    assert!(plan.max_joint_change_rad > 0.0);
+    let r = execute_target_move(&mut hips, &target, plan, 0.3).unwrap();
+    assert_eq!(r.moves, w.borrow().moves - moves_before);
+    assert_eq!(r.samples, [0, 0]);
+    let static_error = (true_tool(&r.final_joints_rad) - target_true).norm();
+    let p = r.predicted.clone().unwrap();
+    assert!(
+        p.precision_rss_mm > 0.0 && p.precision_rss_mm < 5.0,
+        "{p:?}"
+    );
+    for (d, (a, b)) in r
+        .joint_change_rad
+        .iter()
+        .zip(r.plan.start_joints_rad.iter().zip(&r.final_joints_rad))
+    {
+        assert!((d - (b - a)).abs() < 1e-12);
+    }
+
+    let plan = plan_target_move(&mut hips, &target, MoveMode::OnLine).unwrap();
+    assert_eq!(plan.steps, 20);
+    assert!(plan.approach_start_joints_rad.is_some());
+    let r = execute_target_move(&mut hips, &target, plan, 0.0).unwrap();
+    assert_eq!(r.steps, 20);
+    assert_eq!(r.samples, [20, 20]);
+    let online_error = (true_tool(&r.final_joints_rad) - target_true).norm();
+    assert!(online_error < 0.003, "On-Line {online_error} m");
+    assert!(static_error < 0.01, "Static {static_error} m");
+    assert!((r.tool_m - r.target.point).norm() < 1e-9);
+    assert!(r.predicted.unwrap().precision_rss_mm > 0.0);
+}

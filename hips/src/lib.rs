@@ -9,6 +9,7 @@
 //! Conventions (frames, units, pixels) are in `docs/conventions.md`.
 
 pub mod backlash;
+pub mod backlash_run;
 pub mod camera;
 pub mod chain_kinematics;
 pub mod dataset;
@@ -20,6 +21,7 @@ pub mod kinematics;
 pub mod planner;
 pub mod target;
 pub mod target_frame;
+pub mod target_move;
 pub mod uncertainty;
 
 #[cfg(test)]

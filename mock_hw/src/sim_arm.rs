@@ -115,7 +115,9 @@ impl TruthHandle {
         }
     }
 
-    fn publish(&self, q: Vec<f64>) {
+    /// Set the true link angles (rad). [`SimArm`] does this after every motion; other
+    /// simulated arms (e.g. the servo emulator's present hook) publish through it too.
+    pub fn publish(&self, q: Vec<f64>) {
         match self.link_angles.lock() {
             Ok(mut g) => *g = q,
             Err(poisoned) => *poisoned.into_inner() = q,
