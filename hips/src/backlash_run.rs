@@ -145,7 +145,7 @@ pub fn measured_joint_angle<K: Kinematics>(
         let (at, dp) = derivative(&mut q, theta)?;
         d = dp;
         let dd = d.norm_squared();
-        if !(dd > 1e-12) {
+        if dd.is_nan() || dd <= 1e-12 {
             return Err(HipsError::Backlash {
                 joint,
                 reason: format!(
