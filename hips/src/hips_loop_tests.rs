@@ -353,7 +353,9 @@ fn target_moves_static_and_online_report_what_they_did() {
     assert!(static_error < 0.01, "Static {static_error} m");
     assert!((r.tool_m - r.target.point).norm() < 1e-9);
     assert!(r.predicted.unwrap().precision_rss_mm > 0.0);
+}
 
+#[test]
 fn observer_sees_every_observation_as_it_happens_and_can_stop_the_loop() {
     use crate::hips_loop::EventKind;
     use std::sync::{Arc, Mutex};
