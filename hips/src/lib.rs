@@ -9,6 +9,7 @@
 //! Conventions (frames, units, pixels) are in `docs/conventions.md`.
 
 pub mod backlash;
+pub mod backlash_run;
 pub mod camera;
 pub mod chain_kinematics;
 pub mod coverage;
@@ -23,6 +24,7 @@ pub mod preplan;
 pub mod safety;
 pub mod target;
 pub mod target_frame;
+pub mod target_move;
 pub mod uncertainty;
 
 #[cfg(test)]
