@@ -42,6 +42,10 @@ enum Command {
     Calibrate(cmd::calibrate::Args),
     /// Refit camera models offline from a recorded dataset with other settings.
     Refit(cmd::refit::Args),
+    /// Move the tool onto a target seen by the cameras (Static or On-Line HIPS).
+    Move(cmd::move_cmd::Args),
+    /// Measure each joint's backlash with the cameras, with a hysteresis plot.
+    Backlash(cmd::backlash::Args),
 }
 
 fn init_logging(verbose: u8) {
@@ -72,6 +76,8 @@ fn main() -> std::process::ExitCode {
         Command::Demo(args) => cmd::demo::run(args),
         Command::Calibrate(args) => cmd::calibrate::run(args),
         Command::Refit(args) => cmd::refit::run(args),
+        Command::Move(args) => cmd::move_cmd::run(args),
+        Command::Backlash(args) => cmd::backlash::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

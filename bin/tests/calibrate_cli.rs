@@ -179,3 +179,121 @@ fn rig_file_errors_name_the_field() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+fn hips_cmd(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hips"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn backlash_recovers_the_mock_rigs_backlash() {
+    let dir = temp_dir("backlash");
+    let rig = rig_file(&dir, "");
+    let json = dir.join("backlash.json");
+    let plot = dir.join("hysteresis.png");
+    let out = hips_cmd(&[
+        "backlash",
+        "--rig",
+        rig.to_str().unwrap(),
+        "--joints",
+        "0,1",
+        "--angles-deg=-6,-2,2,6",
+        "--json",
+        json.to_str().unwrap(),
+        "--plot",
+        plot.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprintln!("{stdout}");
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    // rigs/mock.toml: backlash_deg = 0.25 on every joint.
+    for j in doc["joints"].as_array().unwrap() {
+        let b = j["backlash_deg"].as_f64().unwrap();
+        let s = j["backlash_sigma_deg"].as_f64().unwrap();
+        assert!(
+            (b - 0.25).abs() <= 3.0 * s && (b - 0.25).abs() < 0.06,
+            "joint {}: {b} ± {s} deg",
+            j["joint"]
+        );
+    }
+    assert!(std::fs::metadata(&plot).unwrap().len() > 1000);
+}
+
+#[test]
+fn move_puts_the_tool_on_a_pixel_target_static_and_online() {
+    let dir = temp_dir("move");
+    let rig = rig_file(&dir, "");
+    let cal = dir.join("cal");
+    let out = hips_cmd(&[
+        "calibrate",
+        "--rig",
+        rig.to_str().unwrap(),
+        "--out",
+        cal.to_str().unwrap(),
+        "--yes",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // A target seen at the nominal models' projection of a point in the work volume.
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let p = nalgebra::Vector3::new(0.55, 0.02, 0.2);
+    let q: Vec<f64> = ["paper-left.cahvor", "paper-right.cahvor"]
+        .iter()
+        .flat_map(|f| {
+            let m = ModelFile::read(models.join(f)).unwrap().model;
+            let q = m.project(&p).unwrap();
+            [q.x, q.y]
+        })
+        .collect();
+    let pixel = format!("{},{},{},{}", q[0], q[1], q[2], q[3]);
+    for mode in ["--static", ""] {
+        let json = dir.join(format!("move{mode}.json"));
+        let mut args = vec![
+            "move",
+            "--rig",
+            rig.to_str().unwrap(),
+            "--models",
+            cal.to_str().unwrap(),
+            "--pixel",
+            &pixel,
+            "--json",
+            json.to_str().unwrap(),
+        ];
+        if !mode.is_empty() {
+            args.push(mode);
+        }
+        let out = hips_cmd(&args);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(stdout.contains("predicted precision"), "{stdout}");
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let r = &doc["report"];
+        let tool: Vec<f64> = serde_json::from_value(r["tool_m"].clone()).unwrap();
+        let target: Vec<f64> = serde_json::from_value(r["target"]["point"].clone()).unwrap();
+        let d = (0..3)
+            .map(|k| (tool[k] - target[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(d < 1e-3, "{mode}: tool {d} m from the estimate");
+        let precision = doc["predicted_precision_mm"].as_f64().unwrap();
+        assert!(precision > 0.0 && precision < 10.0, "{precision}");
+        let steps = r["steps"].as_u64().unwrap();
+        assert_eq!(steps == 0, mode == "--static", "{mode}: {steps} steps");
+    }
+}

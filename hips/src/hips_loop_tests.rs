@@ -329,7 +329,7 @@ fn target_moves_static_and_online_report_what_they_did() {
     assert_eq!(r.moves, w.borrow().moves - moves_before);
     assert_eq!(r.samples, [0, 0]);
     let static_error = (true_tool(&r.final_joints_rad) - target_true).norm();
-    let p = r.predicted.clone().unwrap();
+    let p = r.predicted.unwrap();
     assert!(
         p.precision_rss_mm > 0.0 && p.precision_rss_mm < 5.0,
         "{p:?}"

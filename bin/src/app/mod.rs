@@ -3,5 +3,6 @@
 pub mod fit_report;
 pub mod hardware;
 pub mod mock_rig;
+pub mod motion;
 pub mod plan;
 pub mod session;

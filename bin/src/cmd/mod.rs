@@ -1,4 +1,5 @@
 //! One module per subcommand.
+pub mod backlash;
 pub mod calibrate;
 pub mod camera;
 pub mod demo;
@@ -6,6 +7,7 @@ pub mod detect;
 pub mod ids;
 pub mod mock_servo;
 pub mod model;
+pub mod move_cmd;
 pub mod refit;
 pub mod servo;
 pub mod sim_study;
