@@ -5,7 +5,9 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::{Args as ClapArgs, ValueEnum};
-use mock_hw::study::{run_study, Method, RunOptions, StudyArm, StudyReport, StudySetup, Variant};
+use mock_hw::study::{
+    run_study, Method, PreplanFamily, RunOptions, StudyArm, StudyReport, StudySetup, Variant,
+};
 use mock_hw::{OracleStereo, SimArm, SimClock};
 
 use crate::study::{plot, realistic, report};
@@ -31,6 +33,15 @@ impl From<VariantArg> for Variant {
     }
 }
 
+/// Where the preplan poses are drawn from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PreplanArg {
+    /// Elbow up, tool pitch 0–90° below horizontal: the configurations the IK uses.
+    Working,
+    /// Every joint over ±π.
+    Full,
+}
+
 /// Run the paper's simulation study and print a table like its Table 2.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
@@ -52,6 +63,13 @@ pub struct Args {
     /// Only the paper's three methods (no improvements).
     #[arg(long)]
     pub paper_only: bool,
+    /// Where the preplan poses are drawn from: the arm's working branch (elbow up, tool pitch
+    /// 0–90°; the default) or the whole joint space (every joint over ±π).
+    #[arg(long, value_enum, default_value_t = PreplanArg::Working)]
+    pub preplan: PreplanArg,
+    /// Tool-pitch window of the working-branch preplan (degrees below horizontal, MIN,MAX).
+    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [0.0, 90.0])]
+    pub preplan_pitch_deg: Vec<f64>,
     /// Only these grid indices (0–59, comma separated), e.g. for a quick look.
     #[arg(long, value_delimiter = ',')]
     pub targets: Option<Vec<usize>>,
@@ -59,7 +77,15 @@ pub struct Args {
 
 fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
     let variant: Variant = args.variant.into();
-    let setup = StudySetup::new(variant, seed).context("building the study set-up")?;
+    let mut setup = StudySetup::new(variant, seed).context("building the study set-up")?;
+    setup.preplan_family = match (args.preplan, args.preplan_pitch_deg.as_slice()) {
+        (PreplanArg::Full, _) => PreplanFamily::FullJointSpace,
+        (PreplanArg::Working, [lo, hi]) if lo <= hi => PreplanFamily::WorkingBranch {
+            pitch_min_rad: lo.to_radians(),
+            pitch_max_rad: hi.to_radians(),
+        },
+        (PreplanArg::Working, w) => anyhow::bail!("--preplan-pitch-deg {w:?}: give MIN,MAX"),
+    };
     let options = RunOptions {
         methods: if args.paper_only {
             Method::paper_methods()

@@ -22,6 +22,10 @@ pub enum Method {
         /// Ratio between consecutive transition weights.
         growth: f64,
     },
+    /// Improvement: On-Line HIPS with the joint kinematic + camera ("bundle") fit: link and
+    /// joint-offset corrections estimated together with both cameras from the same 40 + 20
+    /// samples, IK with the corrected chain.
+    OnlineBundle,
 }
 
 impl Method {
@@ -34,7 +38,13 @@ impl Method {
     pub fn all_methods() -> Vec<Method> {
         let mut m = Self::paper_methods();
         m.push(Method::OnlineExp { growth: 1.5 });
+        m.push(Method::OnlineBundle);
         m
+    }
+
+    /// Whether the method needs the preplan's bundle fit.
+    pub fn uses_bundle(&self) -> bool {
+        matches!(self, Method::OnlineBundle)
     }
 
     /// The report name.
@@ -44,6 +54,7 @@ impl Method {
             Method::Static => "static".into(),
             Method::Online => "online".into(),
             Method::OnlineExp { growth } => format!("online_exp{growth}"),
+            Method::OnlineBundle => "online_bundle".into(),
         }
     }
 
@@ -79,6 +90,7 @@ impl Method {
                 };
                 ctx.online(arm, sensor, policy, &FitOptions::default())
             }
+            Method::OnlineBundle => ctx.online_bundle(arm, sensor),
         }
     }
 }

@@ -3,6 +3,7 @@
 
 pub mod cameras;
 pub mod methods;
+pub mod nominal;
 pub mod paper_arm;
 pub mod preplan;
 pub mod run;
@@ -11,12 +12,13 @@ pub mod stats;
 pub mod targets;
 
 pub use methods::Method;
+pub use nominal::{NominalArm, StudyKinematics};
 pub use paper_arm::PaperArm;
 pub use preplan::{generate_preplan, PreplanOptions, PreplanPose};
 pub use run::{
     run_study, FiducialSensor, MethodOutcome, ResidualTrace, RunOptions, StereoPx, StudyArm,
     StudyReport,
 };
-pub use setup::{StudySetup, Variant};
+pub use setup::{PreplanFamily, StudySetup, Variant};
 pub use stats::ErrorStats;
 pub use targets::paper_target_grid;

@@ -6,16 +6,20 @@
 use std::time::Duration;
 
 use hips::camera::CameraModel;
-use hips::estimate::{static_fit, FitOptions, OnlineEstimator, Sample, WeightPolicy};
+use hips::estimate::{
+    bundle_fit, static_fit, BundleOptions, FitOptions, KinematicSelection, OnlineEstimator, Sample, WeightPolicy,
+};
 use hips::hardware::Arm;
+use hips::hips_loop::Observation;
 use hips::target::triangulate_pixel;
 use nalgebra::{Vector2, Vector3};
 use serde::Serialize;
 
 use super::methods::Method;
+use super::nominal::{NominalArm, StudyKinematics};
 use super::paper_arm::PaperArm;
 use super::preplan::{generate_preplan, PreplanOptions};
-use super::setup::StudySetup;
+use super::setup::{PreplanFamily, StudySetup};
 use super::stats::ErrorStats;
 use super::targets::paper_target_grid;
 use crate::error::MockError;
@@ -150,13 +154,13 @@ impl Default for RunOptions {
 }
 
 /// IK of `arm` (nominal or truth) at the study's tool pitch, elbow up, inside the limits.
-pub fn study_ik(
+pub fn study_ik<K: StudyKinematics>(
     setup: &StudySetup,
-    arm: &PaperArm,
+    arm: &K,
     goal_m: &Vector3<f64>,
 ) -> Result<Vec<f64>, MockError> {
-    let q = arm.ik(goal_m, setup.tool_pitch_rad, true)?.to_vec();
-    for (j, (v, (lo, hi))) in q.iter().zip(arm.limits_rad()).enumerate() {
+    let q = arm.ik_at(goal_m, setup.tool_pitch_rad, true)?.to_vec();
+    for (j, (v, (lo, hi))) in q.iter().zip(arm.joint_limits_rad()).enumerate() {
         if *v < lo || *v > hi {
             return Err(MockError::JointLimit {
                 joint: j,
@@ -193,44 +197,90 @@ fn plate_faces_cameras(setup: &StudySetup, q: &[f64], max_angle_rad: f64) -> boo
         .all(|c| face.dot(&(c.c - p).normalize()) >= max_angle_rad.cos())
 }
 
-/// The study's preplan: 40 poses from the generator, visibility judged with the nominal
-/// chain and cameras, 20 px inside the image border (and, for a flat fiducial, facing both
-/// cameras within `max_view_angle_rad`).
+/// The study's preplan: 40 poses from the generator over the set-up's [`PreplanFamily`],
+/// visibility judged with the nominal chain and cameras, 20 px inside the image border (and,
+/// for a flat fiducial, facing both cameras within `max_view_angle_rad`).
 pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f64>>, MockError> {
     let limits = setup.arm.limits_rad.clone();
+    // Generator coordinates → joints.
+    let (coord_limits, to_joints): (Vec<(f64, f64)>, Box<dyn Fn(&[f64]) -> Vec<f64>>) =
+        match setup.preplan_family {
+            PreplanFamily::FullJointSpace => (limits.clone(), Box::new(|u: &[f64]| u.to_vec())),
+            PreplanFamily::WorkingBranch {
+                pitch_min_rad,
+                pitch_max_rad,
+            } => {
+                let mut l = limits.clone();
+                if l.len() != 4 {
+                    return Err(MockError::Config(format!(
+                        "working-branch preplan needs the 4-joint paper arm, got {} joints",
+                        l.len()
+                    )));
+                }
+                l[2] = (l[2].0.max(0.0), l[2].1);
+                l[3] = (pitch_min_rad, pitch_max_rad);
+                (
+                    l,
+                    Box::new(|u: &[f64]| {
+                        vec![u[0], u[1], u[2], hips::kinematics::wrap_angle(u[3] - u[1] - u[2])]
+                    }),
+                )
+            }
+        };
     let options = PreplanOptions {
         poses: setup.preplan_poses,
         candidates,
-        limits_rad: limits,
+        limits_rad: coord_limits,
         limit_margin_rad: 0.0,
         joint_weight: 0.5,
     };
     let size = setup.nominal_cameras[0].image_size();
-    let poses = generate_preplan(&options, size, |q| {
+    let within = |q: &[f64]| q.iter().zip(&limits).all(|(v, (lo, hi))| v >= lo && v <= hi);
+    let poses = generate_preplan(&options, size, |u| {
+        let q = to_joints(u);
+        if !within(&q) {
+            return None;
+        }
         if let Some(max) = setup.max_view_angle_rad {
-            if !plate_faces_cameras(setup, q, max) {
+            if !plate_faces_cameras(setup, &q, max) {
                 return None;
             }
         }
-        let p = setup.nominal_arm.fk(q).ok()?;
+        let p = setup.nominal_arm.fk(&q).ok()?;
         project_pair(&setup.nominal_cameras, &p, 20.0)
     })?;
-    Ok(poses.into_iter().map(|p| p.q_rad).collect())
+    Ok(poses.into_iter().map(|p| to_joints(&p.q_rad)).collect())
 }
 
-/// One observation: move, read the joints, observe.
+/// One observation at a pose.
+struct Sampled {
+    /// Joints read back (rad).
+    reading: Vec<f64>,
+    /// Fiducial by the kinematics used for the prediction (m, world).
+    point: Vector3<f64>,
+    /// What the sensor saw.
+    seen: Option<StereoPx>,
+}
+
+/// One observation: move, read the joints, observe; the prediction handed to the sensor uses
+/// `kinematics` (the nominal arm, or a corrected one) and `models`.
 fn sample_at<S: FiducialSensor>(
-    setup: &StudySetup,
+    kinematics: &NominalArm,
     arm: &mut StudyArm,
     sensor: &mut S,
     models: &[CameraModel; 2],
     q_goal: &[f64],
-) -> Result<(Vector3<f64>, Option<StereoPx>), MockError> {
+) -> Result<Sampled, MockError> {
     let reading = arm.move_to(q_goal, MOVE_TIMEOUT)?;
-    let nominal_p = setup.nominal_arm.fk(&reading)?;
+    let point = kinematics.fk(&reading)?;
     let truth_p = arm.truth_fiducial_position()?;
-    let predicted = project_pair(models, &nominal_p, -1e9);
-    Ok((nominal_p, sensor.observe(&truth_p, predicted)?))
+    let predicted = project_pair(models, &point, -1e9);
+    let seen = sensor.observe(&truth_p, predicted)?;
+    Ok(Sampled {
+        reading,
+        point,
+        seen,
+    })
 }
 
 /// Run the study for one seed: `arm` and `sensor` are the simulated hardware built from
@@ -269,12 +319,18 @@ pub fn run_study<S: FiducialSensor>(
     // Preplan and static fits.
     let preplan = study_preplan(setup, options.preplan_candidates)?;
     let mut samples: [Vec<Sample>; 2] = [Vec::new(), Vec::new()];
+    let mut observations = Vec::new();
     for q in &preplan {
-        let (p, seen) = sample_at(setup, arm, sensor, &setup.nominal_cameras, q)?;
-        if let Some(px) = seen {
+        let s = sample_at(&setup.nominal_arm, arm, sensor, &setup.nominal_cameras, q)?;
+        if let Some(px) = s.seen {
             for k in 0..2 {
-                samples[k].push(Sample::new(p, px[k]));
+                samples[k].push(Sample::new(s.point, px[k]));
             }
+            observations.push(Observation {
+                joints: s.reading,
+                pixels: [Some(px[0]), Some(px[1])],
+                misses: [None, None],
+            });
         }
     }
     let fit_options = FitOptions::default();
@@ -283,6 +339,13 @@ pub fn run_study<S: FiducialSensor>(
         static_fit(&samples[1], Some(&setup.nominal_cameras[1]), &fit_options)?,
     ];
     let static_models = [fits[0].model.clone(), fits[1].model.clone()];
+    // The bundle fit of the preplan (kinematic corrections + both cameras), for the methods
+    // that use it.
+    let bundle = if options.methods.iter().any(Method::uses_bundle) {
+        Some(preplan_bundle(setup, &observations, &static_models)?)
+    } else {
+        None
+    };
     let preplan_summary = PreplanSummary {
         poses: preplan.len(),
         observed: samples[0].len(),
@@ -312,6 +375,8 @@ pub fn run_study<S: FiducialSensor>(
                 setup,
                 static_models: &static_models,
                 preplan_samples: &samples,
+                preplan_observations: &observations,
+                bundle: bundle.as_ref(),
                 cue_px: &cue_px,
             };
             let run = method.run(&ctx, arm, sensor);
@@ -358,6 +423,59 @@ pub fn run_study<S: FiducialSensor>(
     })
 }
 
+/// The bundle fit of the preplan: corrected chain and both models.
+#[derive(Debug, Clone)]
+pub struct StudyBundle {
+    /// The nominal arm with the fitted kinematic corrections.
+    pub arm: NominalArm,
+    /// The fitted models (left, right).
+    pub models: [CameraModel; 2],
+    /// Names of the estimated kinematic corrections.
+    pub kinematic_names: Vec<String>,
+    /// The options used (reused by the on-line refits).
+    pub options: BundleOptions,
+}
+
+/// Bundle fit of the preplan observations, from the Static HIPS models and the nominal chain.
+pub fn preplan_bundle(
+    setup: &StudySetup,
+    observations: &[Observation],
+    start: &[CameraModel; 2],
+) -> Result<StudyBundle, MockError> {
+    // The corrections a kinematic calibration estimates: link lengths (the x of each pitch
+    // link's origin and of the tip) and the pitch joints' zero offsets; those the cameras'
+    // freedom absorbs are dropped by the fit's rank test.
+    let names = setup.nominal_arm.chain().param_names();
+    let wanted = [
+        "elbow.origin.x",
+        "wrist.origin.x",
+        "tip.origin.x",
+        "shoulder.zero_offset",
+        "elbow.zero_offset",
+        "wrist.zero_offset",
+    ];
+    let candidates: Vec<usize> = wanted
+        .iter()
+        .filter_map(|w| names.iter().position(|n| n == w))
+        .collect();
+    let options = BundleOptions {
+        kinematics: KinematicSelection::Candidates(candidates),
+        ..BundleOptions::default()
+    };
+    let fit = bundle_fit(
+        setup.nominal_arm.chain(),
+        observations,
+        [&start[0], &start[1]],
+        &options,
+    )?;
+    Ok(StudyBundle {
+        arm: setup.nominal_arm.corrected(fit.chain),
+        models: fit.models,
+        kinematic_names: fit.kinematic_names,
+        options,
+    })
+}
+
 /// What a method needs besides the hardware.
 pub struct MethodContext<'a> {
     /// The set-up.
@@ -366,6 +484,10 @@ pub struct MethodContext<'a> {
     pub static_models: &'a [CameraModel; 2],
     /// Preplan samples per camera (nominal FK point, observed pixel), unit weights.
     pub preplan_samples: &'a [Vec<Sample>; 2],
+    /// The same preplan data as stereo observations (joints read back, both pixels).
+    pub preplan_observations: &'a [Observation],
+    /// The bundle fit of the preplan, when a method needs it.
+    pub bundle: Option<&'a StudyBundle>,
     /// The target's cue pixels (noise-free truth projection).
     pub cue_px: &'a StereoPx,
 }
@@ -385,10 +507,79 @@ impl MethodContext<'_> {
         models: &[CameraModel; 2],
         arm: &mut StudyArm,
     ) -> Result<Vector3<f64>, MockError> {
+        self.place_with(models, &self.setup.nominal_arm, arm)
+    }
+
+    /// Triangulate the target with `models`, solve the IK of `kinematics`, command it.
+    pub fn place_with(
+        &self,
+        models: &[CameraModel; 2],
+        kinematics: &NominalArm,
+        arm: &mut StudyArm,
+    ) -> Result<Vector3<f64>, MockError> {
         let t = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
-        let q = study_ik(self.setup, &self.setup.nominal_arm, &t)?;
+        let q = study_ik(self.setup, kinematics, &t)?;
         arm.move_to(&q, MOVE_TIMEOUT)?;
         Ok(t)
+    }
+
+    /// Beyond the paper: On-Line HIPS with the bundle fit. Starts from the preplan's bundle
+    /// (corrected chain + both models); at each of the 20 steps triangulates with the current
+    /// models, solves the corrected chain's IK, samples, and refits the bundle (kinematic
+    /// corrections and both cameras, every sample weighted 1) on preplan + transition
+    /// observations; ends by placing the tool with the corrected chain.
+    pub fn online_bundle(
+        &self,
+        arm: &mut StudyArm,
+        sensor: &mut dyn FiducialSensor,
+    ) -> Result<MethodRun, MockError> {
+        let setup = self.setup;
+        let Some(start) = self.bundle else {
+            return Err(MockError::Config("online_bundle without a preplan bundle fit".into()));
+        };
+        let mut models = start.models.clone();
+        let mut kin = start.arm.clone();
+        let mut obs = self.preplan_observations.to_vec();
+        let offset = setup.approach_offset();
+        let t0 = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
+        let q0 = study_ik(setup, &kin, &(t0 + offset))?;
+        arm.move_to(&q0, MOVE_TIMEOUT)?;
+        let m = setup.transition_steps;
+        let mut residuals = [Vec::with_capacity(m), Vec::with_capacity(m)];
+        let mut missed = 0;
+        for j in 1..=m {
+            let t = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
+            let goal = t + offset * (1.0 - j as f64 / m as f64);
+            let q = study_ik(setup, &kin, &goal)?;
+            let s = sample_at(&kin, arm, &mut SensorRef(sensor), &models, &q)?;
+            let Some(px) = s.seen else {
+                missed += 1;
+                continue;
+            };
+            for k in 0..2 {
+                if let Some(pred) = models[k].pixel(&s.point) {
+                    residuals[k].push((px[k] - pred).norm());
+                }
+            }
+            obs.push(Observation {
+                joints: s.reading,
+                pixels: [Some(px[0]), Some(px[1])],
+                misses: [None, None],
+            });
+            let fit = bundle_fit(
+                setup.nominal_arm.chain(),
+                &obs,
+                [&models[0], &models[1]],
+                &start.options,
+            )?;
+            kin = setup.nominal_arm.corrected(fit.chain);
+            models = fit.models;
+        }
+        self.place_with(&models, &kin, arm)?;
+        Ok(MethodRun {
+            missed,
+            residuals: Some(residuals),
+        })
     }
 
     /// The On-Line HIPS approach with `policy` weights and refits by `fit_options`, from the
@@ -431,7 +622,8 @@ impl MethodContext<'_> {
             let t = triangulate_pixel([&current[0], &current[1]], self.cue_px)?;
             let goal = t + offset * (1.0 - j as f64 / m as f64);
             let q = study_ik(setup, &setup.nominal_arm, &goal)?;
-            let (p, seen) = sample_at(setup, arm, &mut SensorRef(sensor), &current, &q)?;
+            let Sampled { point: p, seen, .. } =
+                sample_at(&setup.nominal_arm, arm, &mut SensorRef(sensor), &current, &q)?;
             let Some(px) = seen else {
                 missed += 1;
                 continue;

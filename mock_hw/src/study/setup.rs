@@ -4,7 +4,8 @@ use hips::camera::CameraModel;
 use nalgebra::Vector3;
 
 use super::cameras::{drifted, paper_camera_pair};
-use super::paper_arm::{PaperArm, NOMINAL_LENGTHS_M, TRUTH_LENGTHS_M};
+use super::nominal::NominalArm;
+use super::paper_arm::{PaperArm, TRUTH_LENGTHS_M};
 use crate::error::MockError;
 use crate::sim_arm::SimArmConfig;
 
@@ -41,13 +42,31 @@ pub const REALISTIC_BACKLASH_RAD: f64 = 0.25 * std::f64::consts::PI / 180.0;
 /// Encoder resolution of the realistic variant (counts per turn).
 pub const REALISTIC_COUNTS_PER_TURN: u32 = 4096;
 
+/// Which part of the arm's joint space the preplan samples (`paper-study.md`, "The
+/// preplanned trajectory": only the joint space, the reach and the visibility, no target).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PreplanFamily {
+    /// Every joint uniformly over its limits (±π): any branch, any tool pitch.
+    FullJointSpace,
+    /// The configurations the arm works in: the IK's elbow-up branch (`q3 ∈ (0, π)`) and the
+    /// tool pitch `a4 = q2 + q3 + q4` within `[min, max]` (rad below horizontal); q1, q2 over
+    /// their limits. The sampled coordinates are (q1, q2, q3, a4).
+    WorkingBranch {
+        /// Lowest tool pitch (rad).
+        pitch_min_rad: f64,
+        /// Highest tool pitch (rad).
+        pitch_max_rad: f64,
+    },
+}
+
 /// Everything fixed about one study run.
 #[derive(Debug, Clone)]
 pub struct StudySetup {
     /// The variant.
     pub variant: Variant,
-    /// The nominal arm (link lengths 0.35, 0.30, 0.10 m), what every method uses.
-    pub nominal_arm: PaperArm,
+    /// The nominal arm (link lengths 0.35, 0.30, 0.10 m), what every method uses:
+    /// `hips::kinematics::Chain::paper_arm()`.
+    pub nominal_arm: NominalArm,
     /// The truth arm (+10, +6, +5 mm), only the simulator knows it.
     pub truth_arm: PaperArm,
     /// Nominal camera models (left, right): the flight standard's, and the fits' start.
@@ -60,6 +79,8 @@ pub struct StudySetup {
     pub sigma_px: f64,
     /// Preplan poses (the protocol: 40).
     pub preplan_poses: usize,
+    /// Where the preplan's poses are drawn from.
+    pub preplan_family: PreplanFamily,
     /// Transition samples (the protocol: 20).
     pub transition_steps: usize,
     /// Start of the approach above the estimate (m, along −z).
@@ -75,7 +96,7 @@ pub struct StudySetup {
 impl StudySetup {
     /// The protocol's set-up for `variant`, noise and arm seeded by `seed`.
     pub fn new(variant: Variant, seed: u64) -> Result<Self, MockError> {
-        let nominal_arm = PaperArm::new(NOMINAL_LENGTHS_M)?;
+        let nominal_arm = NominalArm::paper();
         let truth_arm = PaperArm::new(TRUTH_LENGTHS_M)?;
         let nominal_cameras = paper_camera_pair()?;
         let truth_cameras = match variant {
@@ -104,6 +125,10 @@ impl StudySetup {
             arm,
             sigma_px: 0.5,
             preplan_poses: 40,
+            preplan_family: PreplanFamily::WorkingBranch {
+                pitch_min_rad: 0.0,
+                pitch_max_rad: std::f64::consts::FRAC_PI_2,
+            },
             transition_steps: 20,
             approach_height_m: 0.10,
             tool_pitch_rad: std::f64::consts::FRAC_PI_4,
