@@ -123,10 +123,8 @@ impl<P: ParamModel> LeastSquaresProblem<f64, Dyn, Dyn> for CameraProblem<'_, P> 
                 continue;
             }
             if let Ok((_, jq)) = self.model.project_with_param_jacobian(&s.point) {
-                for c in 0..n {
-                    j[(2 * i, c)] = w * jq[(0, c)];
-                    j[(2 * i + 1, c)] = w * jq[(1, c)];
-                }
+                j.view_mut((2 * i, 0), (2, n))
+                    .zip_apply(&jq, |a, b| *a = w * b);
             }
         }
         Some(j)
@@ -177,9 +175,11 @@ pub fn solve<P: ParamModel>(
             reason: format!("{} weights for {} samples", weights.len(), samples.len()),
         });
     }
+    let points: Vec<Vector3<f64>> = samples.iter().map(|s| s.point).collect();
+    let start = model.project_points(&points);
     for (i, s) in samples.iter().enumerate() {
         if weights[i] > 0.0 {
-            if let Err(e) = model.project_with_param_jacobian(&s.point) {
+            if let Some(Err(e)) = start.get(i) {
                 return Err(HipsError::DegenerateData {
                     reason: format!(
                         "{what}: sample {i} at ({:.4}, {:.4}, {:.4}) m does not project with \
@@ -194,7 +194,7 @@ pub fn solve<P: ParamModel>(
     let problem = CameraProblem {
         model,
         samples,
-        points: samples.iter().map(|s| s.point).collect(),
+        points,
         sqrt_w: weights.iter().map(|w| w.max(0.0).sqrt()).collect(),
         x: x.clone(),
         valid: true,
@@ -322,11 +322,11 @@ pub fn optimum_stats<P: ParamModel>(
     }
     let sigma2 = ssr / dof as f64;
     // (JsᵀJs)⁻¹ = V S⁻² Vᵀ, then undo the column scaling.
-    let mut cov = DMatrix::zeros(n, n);
-    for k in 0..sv.len() {
-        let vk = v_t.row(k).transpose();
-        cov += (vk.clone() * vk.transpose()) / (sv[k] * sv[k]);
+    let mut scaled_vt = v_t.clone();
+    for (k, mut row) in scaled_vt.row_iter_mut().enumerate() {
+        row /= sv[k] * sv[k];
     }
+    let mut cov = v_t.transpose() * scaled_vt;
     for r in 0..n {
         for c in 0..n {
             cov[(r, c)] *= sigma2 / (scale[r] * scale[c]);

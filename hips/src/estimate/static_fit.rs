@@ -207,9 +207,10 @@ pub fn static_fit(
 
     let n = sorted.len();
     let base: Vec<f64> = sorted.iter().map(|s| s.weight).collect();
+    let start_model = params.model();
     for (k, &orig) in order.iter().enumerate() {
         if base[k] > 0.0 {
-            if let Err(e) = params.project_with_param_jacobian(&sorted[k].point) {
+            if let Err(e) = start_model.project(&sorted[k].point) {
                 let p = sorted[k].point;
                 return Err(HipsError::DegenerateData {
                     reason: format!(
@@ -305,10 +306,10 @@ pub fn static_fit(
     let mut sum2 = 0.0;
     let mut used = 0;
     for (k, &orig) in order.iter().enumerate() {
-        let r = at_opt
-            .project_with_param_jacobian(&sorted[k].point)
+        let r = model
+            .project(&sorted[k].point)
             .ok()
-            .map(|(q, _)| q - sorted[k].pixel);
+            .map(|q| q - sorted[k].pixel);
         residuals_px[orig] = r;
         robust_weights[orig] = robust[k];
         if !active[k] {

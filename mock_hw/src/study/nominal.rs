@@ -9,8 +9,7 @@
 //! x forward, y right, z down; metres and radians.
 
 use hips::kinematics::{
-    paper_arm_ik, Branch, Chain, IkOptions, JointSign, OrientationConstraint,
-    PAPER_ARM_LENGTHS_M,
+    paper_arm_ik, Branch, Chain, IkOptions, JointSign, OrientationConstraint, PAPER_ARM_LENGTHS_M,
 };
 use nalgebra::{Rotation3, Vector3};
 
@@ -81,7 +80,11 @@ impl NominalArm {
 
     /// Orientation of the flange (world from flange): x along the last link.
     pub fn flange_rotation(&self, q: &[f64]) -> Result<Rotation3<f64>, MockError> {
-        Ok(self.chain.world_from_flange(q)?.rotation.to_rotation_matrix())
+        Ok(self
+            .chain
+            .world_from_flange(q)?
+            .rotation
+            .to_rotation_matrix())
     }
 
     /// Joints putting the tool point on `target_m` (m, world) with tool pitch

@@ -7,7 +7,8 @@ use std::time::Duration;
 
 use hips::camera::CameraModel;
 use hips::estimate::{
-    bundle_fit, static_fit, BundleOptions, FitOptions, KinematicSelection, OnlineEstimator, Sample, WeightPolicy,
+    bundle_fit, static_fit, BundleOptions, FitOptions, KinematicSelection, OnlineEstimator, Sample,
+    WeightPolicy,
 };
 use hips::hardware::Arm;
 use hips::hips_loop::Observation;
@@ -222,7 +223,12 @@ pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f6
                 (
                     l,
                     Box::new(|u: &[f64]| {
-                        vec![u[0], u[1], u[2], hips::kinematics::wrap_angle(u[3] - u[1] - u[2])]
+                        vec![
+                            u[0],
+                            u[1],
+                            u[2],
+                            hips::kinematics::wrap_angle(u[3] - u[1] - u[2]),
+                        ]
                     }),
                 )
             }
@@ -235,7 +241,11 @@ pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f6
         joint_weight: 0.5,
     };
     let size = setup.nominal_cameras[0].image_size();
-    let within = |q: &[f64]| q.iter().zip(&limits).all(|(v, (lo, hi))| v >= lo && v <= hi);
+    let within = |q: &[f64]| {
+        q.iter()
+            .zip(&limits)
+            .all(|(v, (lo, hi))| v >= lo && v <= hi)
+    };
     let poses = generate_preplan(&options, size, |u| {
         let q = to_joints(u);
         if !within(&q) {
@@ -535,7 +545,9 @@ impl MethodContext<'_> {
     ) -> Result<MethodRun, MockError> {
         let setup = self.setup;
         let Some(start) = self.bundle else {
-            return Err(MockError::Config("online_bundle without a preplan bundle fit".into()));
+            return Err(MockError::Config(
+                "online_bundle without a preplan bundle fit".into(),
+            ));
         };
         let mut models = start.models.clone();
         let mut kin = start.arm.clone();
@@ -622,8 +634,13 @@ impl MethodContext<'_> {
             let t = triangulate_pixel([&current[0], &current[1]], self.cue_px)?;
             let goal = t + offset * (1.0 - j as f64 / m as f64);
             let q = study_ik(setup, &setup.nominal_arm, &goal)?;
-            let Sampled { point: p, seen, .. } =
-                sample_at(&setup.nominal_arm, arm, &mut SensorRef(sensor), &current, &q)?;
+            let Sampled { point: p, seen, .. } = sample_at(
+                &setup.nominal_arm,
+                arm,
+                &mut SensorRef(sensor),
+                &current,
+                &q,
+            )?;
             let Some(px) = seen else {
                 missed += 1;
                 continue;

@@ -58,3 +58,76 @@ fn unreachable_targets_are_dropped() {
         2
     );
 }
+
+#[test]
+fn online_bundle_estimates_link_corrections_and_places_the_tool() {
+    let setup = StudySetup::new(Variant::Paper, 3).unwrap();
+    let mut arm = SimArm::new(
+        setup.truth_arm.clone(),
+        setup.arm.clone(),
+        crate::SimClock::new(),
+    )
+    .unwrap();
+    let mut oracle = OracleStereo::new(setup.truth_cameras.clone(), setup.sigma_px, 3).unwrap();
+    let preplan = study_preplan(&setup, 4000).unwrap();
+    let mut obs = Vec::new();
+    let mut samples: [Vec<Sample>; 2] = [Vec::new(), Vec::new()];
+    for q in &preplan {
+        let s = sample_at(
+            &setup.nominal_arm,
+            &mut arm,
+            &mut oracle,
+            &setup.nominal_cameras,
+            q,
+        )
+        .unwrap();
+        let px = s.seen.unwrap();
+        for k in 0..2 {
+            samples[k].push(Sample::new(s.point, px[k]));
+        }
+        obs.push(Observation {
+            joints: s.reading,
+            pixels: [Some(px[0]), Some(px[1])],
+            misses: [None, None],
+        });
+    }
+    let b = preplan_bundle(&setup, &obs, &setup.nominal_cameras).unwrap();
+    // Link lengths are among the corrections; the cameras' gauge (one overall scale) leaves
+    // at most two of the three.
+    let lengths = b
+        .kinematic_names
+        .iter()
+        .filter(|n| n.ends_with("origin.x"))
+        .count();
+    assert!((1..=2).contains(&lengths), "{:?}", b.kinematic_names);
+    let t = Vector3::new(0.52, 0.0, 0.15);
+    let cue_px = project_pair(&setup.truth_cameras, &t, 0.0).unwrap();
+    let ctx = MethodContext {
+        setup: &setup,
+        static_models: &setup.nominal_cameras,
+        preplan_samples: &samples,
+        preplan_observations: &obs,
+        bundle: Some(&b),
+        cue_px: &cue_px,
+    };
+    let run = ctx.online_bundle(&mut arm, &mut oracle).unwrap();
+    assert_eq!(run.missed, 0);
+    let err_mm = (arm.truth_tool_position().unwrap() - t).norm() * 1000.0;
+    assert!(err_mm < 2.0, "online_bundle {err_mm} mm");
+}
+
+#[test]
+fn working_branch_preplan_is_elbow_up_within_the_pitch_window() {
+    let setup = StudySetup::new(Variant::Paper, 3).unwrap();
+    let poses = study_preplan(&setup, 4000).unwrap();
+    assert_eq!(poses.len(), 40);
+    for q in &poses {
+        assert!(q[2] > 0.0, "{q:?}");
+        let a4 = q[1] + q[2] + q[3];
+        let a4 = hips::kinematics::wrap_angle(a4);
+        assert!(
+            (-1e-9..=std::f64::consts::FRAC_PI_2 + 1e-9).contains(&a4),
+            "{q:?}"
+        );
+    }
+}
