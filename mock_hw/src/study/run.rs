@@ -198,41 +198,43 @@ fn plate_faces_cameras(setup: &StudySetup, q: &[f64], max_angle_rad: f64) -> boo
         .all(|c| face.dot(&(c.c - p).normalize()) >= max_angle_rad.cos())
 }
 
+/// Maps the preplan generator's coordinates to joint angles (rad).
+type ToJoints = Box<dyn Fn(&[f64]) -> Vec<f64>>;
+
 /// The study's preplan: 40 poses from the generator over the set-up's [`PreplanFamily`],
 /// visibility judged with the nominal chain and cameras, 20 px inside the image border (and,
 /// for a flat fiducial, facing both cameras within `max_view_angle_rad`).
 pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f64>>, MockError> {
     let limits = setup.arm.limits_rad.clone();
     // Generator coordinates → joints.
-    let (coord_limits, to_joints): (Vec<(f64, f64)>, Box<dyn Fn(&[f64]) -> Vec<f64>>) =
-        match setup.preplan_family {
-            PreplanFamily::FullJointSpace => (limits.clone(), Box::new(|u: &[f64]| u.to_vec())),
-            PreplanFamily::WorkingBranch {
-                pitch_min_rad,
-                pitch_max_rad,
-            } => {
-                let mut l = limits.clone();
-                if l.len() != 4 {
-                    return Err(MockError::Config(format!(
-                        "working-branch preplan needs the 4-joint paper arm, got {} joints",
-                        l.len()
-                    )));
-                }
-                l[2] = (l[2].0.max(0.0), l[2].1);
-                l[3] = (pitch_min_rad, pitch_max_rad);
-                (
-                    l,
-                    Box::new(|u: &[f64]| {
-                        vec![
-                            u[0],
-                            u[1],
-                            u[2],
-                            hips::kinematics::wrap_angle(u[3] - u[1] - u[2]),
-                        ]
-                    }),
-                )
+    let (coord_limits, to_joints): (Vec<(f64, f64)>, ToJoints) = match setup.preplan_family {
+        PreplanFamily::FullJointSpace => (limits.clone(), Box::new(|u: &[f64]| u.to_vec())),
+        PreplanFamily::WorkingBranch {
+            pitch_min_rad,
+            pitch_max_rad,
+        } => {
+            let mut l = limits.clone();
+            if l.len() != 4 {
+                return Err(MockError::Config(format!(
+                    "working-branch preplan needs the 4-joint paper arm, got {} joints",
+                    l.len()
+                )));
             }
-        };
+            l[2] = (l[2].0.max(0.0), l[2].1);
+            l[3] = (pitch_min_rad, pitch_max_rad);
+            (
+                l,
+                Box::new(|u: &[f64]| {
+                    vec![
+                        u[0],
+                        u[1],
+                        u[2],
+                        hips::kinematics::wrap_angle(u[3] - u[1] - u[2]),
+                    ]
+                }),
+            )
+        }
+    };
     let options = PreplanOptions {
         poses: setup.preplan_poses,
         candidates,
