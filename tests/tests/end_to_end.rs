@@ -96,6 +96,9 @@ fn setup(preplan: usize) -> StudySetup {
     let mut s = StudySetup::new(Variant::Realistic, 3).unwrap();
     s.truth_arm = PaperArm::new(TRUTH_LENGTHS_M).unwrap();
     s.preplan_poses = preplan;
+    // The whole joint space (the study's default keeps to the IK's working branch, which
+    // suits the paper's target grid but leaves this rendered rig's fit 40 % worse).
+    s.preplan_family = mock_hw::study::PreplanFamily::FullJointSpace;
     // Inside the servo driver's limits (±3 rad) too.
     s.arm.limits_rad = vec![(-3.0, 3.0); 4];
     s

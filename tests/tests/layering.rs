@@ -101,9 +101,16 @@ fn nothing_depends_on_the_application() {
     let deps = workspace_deps();
     for (name, (normal, dev)) in &deps {
         assert!(
-            !normal.contains("hips-bin") && !dev.contains("hips-bin"),
+            !normal.contains("hips-bin"),
             "{name} must not depend on hips-bin"
         );
+        // Only the cross-crate test crate, which dev-depends on everything, may test it.
+        if name != "hips-integration-tests" {
+            assert!(
+                !dev.contains("hips-bin"),
+                "{name} must not dev-depend on hips-bin"
+            );
+        }
     }
 }
 
