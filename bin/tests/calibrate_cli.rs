@@ -300,4 +300,27 @@ fn move_puts_the_tool_on_a_pixel_target_static_and_online() {
         let steps = r["steps"].as_u64().unwrap();
         assert_eq!(steps == 0, mode == "--static", "{mode}: {steps} steps");
     }
+    // The same move with a workspace box that ends below the target (z ≤ 0.1 m) is refused
+    // before anything is sent, and the error says why.
+    let tight = temp_dir("move-tight");
+    let tight_rig = rig_file(&tight, "");
+    let text = std::fs::read_to_string(&tight_rig).unwrap().replace(
+        "workspace_max_mm = [800.0, 800.0, 800.0]",
+        "workspace_max_mm = [800.0, 800.0, 100.0]",
+    );
+    std::fs::write(&tight_rig, text).unwrap();
+    let out = hips_cmd(&[
+        "move",
+        "--rig",
+        tight_rig.to_str().unwrap(),
+        "--models",
+        cal.to_str().unwrap(),
+        "--pixel",
+        &pixel,
+        "--static",
+        "--yes",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(stderr.contains("refused before sending"), "{stderr}");
 }

@@ -70,6 +70,9 @@ pub enum HardwareError {
     /// The oracle tracker was asked for more images than the oracle cameras captured.
     #[error("oracle tracker: no oracle measurement pending (capture a pair first)")]
     OracleEmpty,
+    /// A goal refused before it was sent: beyond a joint limit or the rig's workspace box.
+    #[error("refused before sending: {0}")]
+    Refused(#[from] hips::HipsError),
 }
 
 /// The arm driver of a rig.
@@ -90,6 +93,9 @@ pub struct RigArm {
     pub driver: RigArmDriver,
     /// The joint speed moves are commanded with (rad/s).
     pub speed_rad_s: f64,
+    /// Every goal is checked against these (the nominal chain's joint limits and the rig's
+    /// `[safety]` workspace box for the nominal fiducial position) before it is sent.
+    pub guard: Option<(ChainKinematics, hips::safety::SafetyLimits)>,
 }
 
 impl Arm for RigArm {
@@ -110,6 +116,9 @@ impl Arm for RigArm {
     }
 
     fn move_to(&mut self, goal_rad: &[f64], timeout: Duration) -> Result<Vec<f64>, HardwareError> {
+        if let Some((kinematics, limits)) = &self.guard {
+            limits.check_goal(kinematics, goal_rad)?;
+        }
         let from = self.read_joints()?;
         let travel = from
             .iter()
@@ -687,9 +696,23 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
         }
     };
 
+    let guard = hips::safety::SafetyLimits {
+        joint_limits_rad: kinematics
+            .chain
+            .joints()
+            .iter()
+            .map(|j| (j.limits().lower, j.limits().upper))
+            .collect(),
+        workspace_min_m: safety.workspace_min_m,
+        workspace_max_m: safety.workspace_max_m,
+    };
+    guard
+        .validate()
+        .context("the rig's [safety] workspace box or the chain's joint limits")?;
     let arm = RigArm {
         driver,
         speed_rad_s: arm_speed_rad_s(rig),
+        guard: Some((kinematics.clone(), guard)),
     };
 
     let (cameras, tracker) = match rig.cameras.driver {
