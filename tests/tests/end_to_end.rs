@@ -21,7 +21,7 @@ use hips::kinematics::{Chain, IkOptions};
 use hips::planner::Kinematics;
 use hips::target::Target;
 use mock_hw::render::{
-    Exposure, Fiducial, FiducialPattern, Outside, RenderSettings, Renderer, Scene, TagPattern,
+    Exposure, FiducialPattern, Outside, RenderSettings, Renderer, Scene, TagPattern,
 };
 use mock_hw::servo_emu::{EmulatorConfig, ServoEmulator, ServoModel};
 use mock_hw::study::paper_arm::TRUTH_LENGTHS_M;
@@ -39,14 +39,12 @@ const TAG_SIZE_M: f64 = 0.06;
 fn scene_of(truth: PaperArm) -> SceneFn {
     let tag = TagPattern::tag36h11(0).unwrap();
     Box::new(move |q: &[f64]| {
-        let frame = truth.fk(q).and_then(|p| Ok((p, truth.flange_rotation(q)?)));
-        let fiducial = frame.ok().map(|(center, rot)| Fiducial {
-            center,
-            s_axis: rot * Vector3::y(),
-            t_axis: rot * Vector3::z(),
-            size_m: TAG_SIZE_M,
-            pattern: FiducialPattern::Tag(tag.clone()),
-        });
+        let fiducial = truth.flange_fiducial(
+            q,
+            Vector3::zeros(),
+            TAG_SIZE_M,
+            FiducialPattern::Tag(tag.clone()),
+        );
         Scene {
             fiducial,
             board: None,

@@ -41,8 +41,7 @@ use hips::kinematics::{Chain, IkOptions};
 use hips::planner::{ApproachDirection, PlannerSettings};
 use image::GrayImage;
 use mock_hw::render::{
-    Background, Exposure, Fiducial, FiducialPattern, RenderSettings, Renderer, Scene, TagPattern,
-    TargetBoard,
+    Background, Exposure, FiducialPattern, RenderSettings, Renderer, Scene, TagPattern, TargetBoard,
 };
 use mock_hw::study::cameras::drifted;
 use mock_hw::study::paper_arm::NOMINAL_LENGTHS_M;
@@ -636,17 +635,12 @@ fn mock_scene(rig: &Rig, truth: MockTruth) -> Result<mock_hw::SceneFn> {
     let tag = TagPattern::tag36h11(f.id).context("fiducial.id")?;
     let size_m = f.size_mm / 1000.0;
     Ok(Box::new(move |q: &[f64]| {
-        let pose = truth
-            .arm
-            .fk(q)
-            .and_then(|p| Ok((p, truth.arm.flange_rotation(q)?)));
-        let fiducial = pose.ok().map(|(p, rot)| Fiducial {
-            center: p + rot * truth.fiducial_offset_m,
-            s_axis: rot * Vector3::y(),
-            t_axis: rot * Vector3::z(),
+        let fiducial = truth.arm.flange_fiducial(
+            q,
+            truth.fiducial_offset_m,
             size_m,
-            pattern: FiducialPattern::Tag(tag.clone()),
-        });
+            FiducialPattern::Tag(tag.clone()),
+        );
         Scene {
             fiducial,
             board: truth.board(),

@@ -11,7 +11,7 @@
 use hips::camera::CameraModel;
 use hips::hardware::{FiducialTracker, StereoCamera};
 use mock_hw::render::{
-    Background, Exposure, Fiducial, FiducialPattern, RenderSettings, Renderer, Scene, TagPattern,
+    Background, Exposure, FiducialPattern, RenderSettings, Renderer, Scene, TagPattern,
 };
 use mock_hw::study::{FiducialSensor, PaperArm, StereoPx, StudyArm, StudySetup};
 use mock_hw::{MockError, SceneFn, SimArm, SimClock, SimStereo};
@@ -62,14 +62,12 @@ impl FiducialSensor for ImageSensor {
 fn scene_of(truth: PaperArm) -> Result<SceneFn, MockError> {
     let tag = TagPattern::tag36h11(0)?;
     Ok(Box::new(move |q: &[f64]| {
-        let frame = truth.fk(q).and_then(|p| Ok((p, truth.flange_rotation(q)?)));
-        let fiducial = frame.ok().map(|(center, rot)| Fiducial {
-            center,
-            s_axis: rot * Vector3::y(),
-            t_axis: rot * Vector3::z(),
-            size_m: TAG_SIZE_M,
-            pattern: FiducialPattern::Tag(tag.clone()),
-        });
+        let fiducial = truth.flange_fiducial(
+            q,
+            Vector3::zeros(),
+            TAG_SIZE_M,
+            FiducialPattern::Tag(tag.clone()),
+        );
         Scene {
             fiducial,
             board: None,

@@ -10,6 +10,7 @@
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 use crate::error::MockError;
+use crate::render::{Fiducial, FiducialPattern};
 use crate::sim_arm::TruthKinematics;
 
 /// Nominal link lengths (m).
@@ -81,6 +82,28 @@ impl PaperArm {
         Ok(Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
             x, y, z,
         ])))
+    }
+
+    /// The end-effector fiducial at link angles `q` (rad): centred at the flange plus
+    /// `offset_m` (flange frame, m), its pattern's columns along the flange's +y and rows along
+    /// +z, so its printed face looks back along the last link (−x). `None` where the pose
+    /// cannot be computed (wrong joint count, NaN).
+    pub fn flange_fiducial(
+        &self,
+        q: &[f64],
+        offset_m: Vector3<f64>,
+        size_m: f64,
+        pattern: FiducialPattern,
+    ) -> Option<Fiducial> {
+        let center = self.fk(q).ok()?;
+        let rot = self.flange_rotation(q).ok()?;
+        Some(Fiducial {
+            center: center + rot * offset_m,
+            s_axis: rot * Vector3::y(),
+            t_axis: rot * Vector3::z(),
+            size_m,
+            pattern,
+        })
     }
 
     /// Closed-form IK: joints putting the tool point on `target_m` with tool pitch
