@@ -14,3 +14,11 @@ pub fn default_mock_rig() -> Result<LoadedRig> {
     let rig = crate::rig::parse(MOCK_RIG_TOML, "rigs/mock.toml (built in)")?;
     Ok(LoadedRig { rig, path: None })
 }
+
+/// The rig file at `path`, or the built-in mock rig when none is given.
+pub fn rig_or_default(path: Option<&std::path::Path>) -> Result<LoadedRig> {
+    match path {
+        Some(p) => Ok(crate::rig::load(p)?),
+        None => default_mock_rig(),
+    }
+}

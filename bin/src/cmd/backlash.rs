@@ -14,10 +14,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 
 use crate::app::hardware::{open_rig, OpenOptions};
-use crate::app::mock_rig::default_mock_rig;
+use crate::app::mock_rig::rig_or_default;
 use crate::app::motion::{confirm_motion, load_models};
 use crate::plot::{plot_err, write_png, PALETTE};
-use crate::rig::{self, LoadedRig};
+use crate::rig::LoadedRig;
 
 /// Measure each joint's backlash with the cameras.
 #[derive(Debug, ClapArgs)]
@@ -63,10 +63,7 @@ pub struct Args {
 
 /// Run the command.
 pub fn run(args: Args) -> Result<()> {
-    let loaded: LoadedRig = match &args.rig {
-        Some(p) => rig::load(p)?,
-        None => default_mock_rig()?,
-    };
+    let loaded: LoadedRig = rig_or_default(args.rig.as_deref())?;
     let hw = open_rig(&loaded, &OpenOptions::default())?;
     let real = hw.is_real_arm();
     let description = hw.description.clone();

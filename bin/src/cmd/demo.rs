@@ -17,10 +17,10 @@ use serde_json::json;
 
 use crate::app::fit_report::residual_plot;
 use crate::app::hardware::{open_rig, OpenOptions, RigCameras};
-use crate::app::mock_rig::default_mock_rig;
+use crate::app::mock_rig::rig_or_default;
 use crate::app::plan::{make_plan, plan_settings};
 use crate::app::session::{recording_observer, run_demo, RecordState, SessionResult};
-use crate::rig::{self, ArmDriver, CameraDriver, LoadedRig};
+use crate::rig::{ArmDriver, CameraDriver, LoadedRig};
 
 /// Run the HIPS method end to end on the simulated rig.
 #[derive(Debug, ClapArgs)]
@@ -85,10 +85,7 @@ fn summary(
 
 /// Run the command.
 pub fn run(args: Args) -> Result<()> {
-    let loaded: LoadedRig = match &args.rig {
-        Some(p) => rig::load(p)?,
-        None => default_mock_rig()?,
-    };
+    let loaded: LoadedRig = rig_or_default(args.rig.as_deref())?;
     let rig = &loaded.rig;
     if rig.arm.driver != ArmDriver::Mock || rig.cameras.driver != CameraDriver::Mock {
         bail!(

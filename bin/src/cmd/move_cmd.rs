@@ -16,12 +16,12 @@ use serde_json::json;
 use vision::apriltag::AprilTagConfig;
 
 use crate::app::hardware::{open_rig, OpenOptions};
-use crate::app::mock_rig::default_mock_rig;
+use crate::app::mock_rig::rig_or_default;
 use crate::app::motion::{
     board_cues, capture_pair, confirm_motion, describe, load_models, natural_feature,
     parse_offset_mm, parse_pixel, parse_stereo_pixel,
 };
-use crate::rig::{self, LoadedRig};
+use crate::rig::LoadedRig;
 
 /// Move the tool onto a target seen by the cameras.
 #[derive(Debug, ClapArgs)]
@@ -93,10 +93,7 @@ fn deg(v: &[f64]) -> Vec<f64> {
 
 /// Run the command.
 pub fn run(args: Args) -> Result<()> {
-    let loaded: LoadedRig = match &args.rig {
-        Some(p) => rig::load(p)?,
-        None => default_mock_rig()?,
-    };
+    let loaded: LoadedRig = rig_or_default(args.rig.as_deref())?;
     let hw = open_rig(&loaded, &OpenOptions::default())?;
     let real = hw.is_real_arm();
     let description = hw.description.clone();
