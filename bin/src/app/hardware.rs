@@ -35,23 +35,21 @@ use drivers::DriverError;
 use hips::camera::{CameraModel, FitSet, ModelFile};
 use hips::chain_kinematics::ChainKinematics;
 use hips::estimate::{FitOptions, TransitionWeights, WeightPolicy};
-use hips::hardware::{Arm, Detection, FiducialTracker, Frame, StereoCamera, StereoFrame};
+use hips::hardware::{Arm, Detection, FiducialTracker, StereoCamera, StereoFrame};
 use hips::hips_loop::{HipsLoop, LoopSettings};
 use hips::kinematics::{Chain, IkOptions};
 use hips::planner::{ApproachDirection, PlannerSettings};
 use image::GrayImage;
-use mock_hw::render::{
-    Background, Exposure, FiducialPattern, RenderSettings, Renderer, Scene, TagPattern, TargetBoard,
-};
-use mock_hw::study::cameras::drifted;
-use mock_hw::study::paper_arm::NOMINAL_LENGTHS_M;
+use mock_hw::render::{Exposure, RenderSettings, Renderer};
 use mock_hw::study::PaperArm;
-use mock_hw::{MockError, OracleStereo, SimArm, SimArmConfig, SimClock, SimStereo, TruthHandle};
+use mock_hw::{MockError, OracleStereo, SimArm, SimClock, SimStereo};
 use nalgebra::{Vector2, Vector3};
 use vision::apriltag::{AprilTagConfig, AprilTagTracker, TagFamily};
 use vision::blob::{BlobConfig, BlobPolarity, BlobTracker};
 use vision::VisionError;
 
+use super::mock_hardware::{lock_queue, mock_parts, mock_scene, OracleQueue};
+pub use super::mock_hardware::{MockTruth, OracleCameras};
 use crate::rig::{ArmDriver, CameraDriver, FiducialKind, LoadedRig, Rig};
 
 /// An error of one of the erased drivers.
@@ -141,52 +139,6 @@ impl Arm for RigArm {
     }
 }
 
-/// What the oracle cameras measured for the last pair, waiting for the oracle tracker.
-type OracleQueue = Arc<Mutex<VecDeque<Option<Vector2<f64>>>>>;
-
-fn lock_queue(q: &OracleQueue) -> std::sync::MutexGuard<'_, VecDeque<Option<Vector2<f64>>>> {
-    match q.lock() {
-        Ok(g) => g,
-        Err(poisoned) => poisoned.into_inner(),
-    }
-}
-
-/// Oracle "cameras": each capture projects the truth fiducial with the truth cameras (plus
-/// noise) and hands the two pixels to the paired [`RigTracker::Oracle`]; the frames are 1×1
-/// placeholders. For fast tests and the paper's measurement model (no images).
-pub struct OracleCameras {
-    oracle: OracleStereo<CameraModel>,
-    truth: MockTruth,
-    queue: OracleQueue,
-    sequence: u64,
-}
-
-impl StereoCamera for OracleCameras {
-    type Error = HardwareError;
-
-    fn capture(&mut self) -> Result<StereoFrame, HardwareError> {
-        let p = self.truth.fiducial_position()?;
-        let seen = self.oracle.observe(&p);
-        {
-            let mut q = lock_queue(&self.queue);
-            q.clear();
-            q.push_back(seen.map(|s| s[0]));
-            q.push_back(seen.map(|s| s[1]));
-        }
-        self.truth.clock.advance(Duration::from_millis(33));
-        let frame = |sequence| Frame {
-            image: GrayImage::new(1, 1),
-            timestamp: self.truth.clock.now(),
-            sequence,
-        };
-        self.sequence += 1;
-        Ok(StereoFrame {
-            left: frame(self.sequence),
-            right: frame(self.sequence),
-        })
-    }
-}
-
 /// The stereo cameras of a rig.
 pub enum RigCameras {
     /// Rendered images of the simulated scene.
@@ -245,51 +197,6 @@ impl FiducialTracker for RigTracker {
                 })
             }
         })
-    }
-}
-
-/// The simulator's ground truth of a mock rig (shared with the simulated cameras).
-#[derive(Clone)]
-pub struct MockTruth {
-    /// The truth arm (link lengths nominal + `mock.link_error_mm`).
-    pub arm: PaperArm,
-    /// The truth cameras (nominal drifted by `mock.camera_drift_deg`/`_mm`), left and right.
-    pub cameras: [CameraModel; 2],
-    /// The fiducial's offset from the flange origin (m, flange frame).
-    pub fiducial_offset_m: Vector3<f64>,
-    /// The simulated clock shared by arm and cameras.
-    pub clock: SimClock,
-    handle: TruthHandle,
-    board: Arc<Mutex<Option<TargetBoard>>>,
-}
-
-impl MockTruth {
-    /// Where the fiducial truly is now (m, world).
-    pub fn fiducial_position(&self) -> Result<Vector3<f64>, MockError> {
-        let q = self.handle.link_angles();
-        Ok(self.arm.fk(&q)? + self.arm.flange_rotation(&q)? * self.fiducial_offset_m)
-    }
-
-    /// Where the tool point (the flange origin) truly is now (m, world).
-    pub fn tool_position(&self) -> Result<Vector3<f64>, MockError> {
-        self.arm.fk(&self.handle.link_angles())
-    }
-
-    /// Place (or remove) the target board the rendering cameras draw from the next capture on
-    /// (its cues are what a board target is triangulated from).
-    #[allow(dead_code)] // for board targets of `hips move` (branch app2); the demo uses a pixel target
-    pub fn set_board(&self, board: Option<TargetBoard>) {
-        match self.board.lock() {
-            Ok(mut g) => *g = board,
-            Err(poisoned) => *poisoned.into_inner() = board,
-        }
-    }
-
-    fn board(&self) -> Option<TargetBoard> {
-        match self.board.lock() {
-            Ok(g) => g.clone(),
-            Err(poisoned) => poisoned.into_inner().clone(),
-        }
     }
 }
 
@@ -564,90 +471,10 @@ fn v4l2_cameras(loaded: &LoadedRig) -> Result<V4l2StereoCamera> {
 
 /// The joint speed of the rig's moves (rad/s): `arm.profile_velocity_deg_s` capped by
 /// `safety.max_joint_speed_deg_s` (the cap alone when the profile velocity is 0).
-fn arm_speed_rad_s(rig: &Rig) -> f64 {
+pub(super) fn arm_speed_rad_s(rig: &Rig) -> f64 {
     let v = rig.arm.profile_velocity_deg_s;
     let cap = rig.safety.max_joint_speed_deg_s;
     (if v > 0.0 { v.min(cap) } else { cap }).to_radians()
-}
-
-/// The simulated paper arm of `[mock]`: truth arm, arm configuration (backlash, zeros,
-/// encoders, speed) and truth cameras drifted from `nominal`.
-fn mock_parts(
-    rig: &Rig,
-    nominal: &[CameraModel; 2],
-) -> Result<(PaperArm, SimArmConfig, [CameraModel; 2])> {
-    if rig.arm.kinematics.trim() != "paper-arm" {
-        bail!(
-            "arm.kinematics '{}': the mock arm simulates the paper arm only (arm.kinematics = \
-             \"paper-arm\")",
-            rig.arm.kinematics
-        );
-    }
-    let m = &rig.mock;
-    let mut lengths = NOMINAL_LENGTHS_M;
-    for (k, l) in lengths.iter_mut().enumerate() {
-        *l += m.link_error_mm.get(k).copied().unwrap_or(0.0) / 1000.0;
-    }
-    let truth = PaperArm::new(lengths).context("mock.link_error_mm")?;
-    let n = 4;
-    let per_joint = |v: &[f64]| -> Vec<f64> {
-        (0..n)
-            .map(|k| v.get(k).copied().unwrap_or(0.0).to_radians())
-            .collect()
-    };
-    let mut config = SimArmConfig::ideal(n);
-    config.limits_rad = truth.limits_rad();
-    config.seed = m.seed ^ 0x05ee_da77;
-    // Start folded up, in front of the cameras (the study's start).
-    config.start_rad = vec![0.0, -0.3, 1.2, 0.3];
-    config.backlash_rad = per_joint(&m.backlash_deg);
-    config.joint_offset_rad = per_joint(&m.joint_offset_error_deg);
-    config.counts_per_turn = (m.encoder_counts > 0).then_some(m.encoder_counts);
-    config.speed_rad_s = arm_speed_rad_s(rig);
-    let angle = m.camera_drift_deg.to_radians();
-    let shift = m.camera_drift_mm / 1000.0;
-    let cameras = [
-        drifted(&nominal[0], angle, shift),
-        drifted(&nominal[1], angle, shift),
-    ];
-    Ok((truth, config, cameras))
-}
-
-/// The floor the rendering cameras see behind the arm: 0.45 m below the base (z down).
-fn floor() -> Background {
-    Background {
-        point: Vector3::new(0.0, 0.0, 0.45),
-        normal: Vector3::z(),
-    }
-}
-
-/// The scene of a mock rig: the tag on its plate at the flange (printed face towards −x of the
-/// flange, columns along +y, rows along +z), the board placed through [`MockTruth::set_board`],
-/// the floor.
-fn mock_scene(rig: &Rig, truth: MockTruth) -> Result<mock_hw::SceneFn> {
-    let f = &rig.fiducial;
-    if f.kind != FiducialKind::Apriltag || !f.family.eq_ignore_ascii_case("tag36h11") {
-        bail!(
-            "fiducial: the mock cameras draw tag36h11 AprilTags only (fiducial.kind = \
-             \"apriltag\", fiducial.family = \"tag36h11\"), or set mock.oracle = true"
-        );
-    }
-    let tag = TagPattern::tag36h11(f.id).context("fiducial.id")?;
-    let size_m = f.size_mm / 1000.0;
-    Ok(Box::new(move |q: &[f64]| {
-        let fiducial = truth.arm.flange_fiducial(
-            q,
-            truth.fiducial_offset_m,
-            size_m,
-            FiducialPattern::Tag(tag.clone()),
-        );
-        Scene {
-            fiducial,
-            board: truth.board(),
-            background: Some(floor()),
-            sky: 0.7,
-        }
-    }))
 }
 
 /// Open the rig's hardware: connect the arm, open the cameras, build the tracker, load the
