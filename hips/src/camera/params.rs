@@ -17,13 +17,14 @@
 //! reproduces the reference model exactly (up to rounding, and up to the r0 gauge map, which
 //! changes no pixel). The linearity L is never a parameter.
 
-use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, SMatrix, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{HipsError, Result};
 
 use super::mrcal::{alpha_beta_from_o, o_from_alpha_beta};
 use super::pinhole::Pinhole;
+use super::project::JPL_MAX;
 use super::{CameraModel, ModelKind};
 
 /// Which parameters a fit estimates.
@@ -56,6 +57,29 @@ const FULL_NAMES: [&str; N_FULL] = [
     "rot_x", "rot_y", "rot_z", "c_x", "c_y", "c_z", "fx", "fy", "cx", "cy", "skew", "alpha",
     "beta", "r1", "r2", "e0", "e1", "e2",
 ];
+/// For each parameter, the JPL rows (C 0–2, A 3–5, H 6–8, V 9–11, O 12–14, R 15–17,
+/// E 18–20) its derivative can be non-zero in; the rest of ∂(JPL)/∂x is zero by construction
+/// (see `refresh`), so the Jacobian's chain rule skips it.
+const JPL_ROWS_OF: [(usize, usize); N_FULL] = [
+    (3, 15),
+    (3, 15),
+    (3, 15),
+    (0, 3),
+    (0, 3),
+    (0, 3),
+    (6, 9),
+    (9, 12),
+    (6, 9),
+    (9, 12),
+    (6, 9),
+    (12, 15),
+    (12, 15),
+    (16, 17),
+    (17, 18),
+    (18, 19),
+    (19, 20),
+    (20, 21),
+];
 const FX: usize = 6;
 const SKEW: usize = 10;
 const ALPHA: usize = 11;
@@ -71,8 +95,8 @@ pub struct ModelParams {
     full: [f64; N_FULL],
     free: Vec<usize>,
     model: CameraModel,
-    /// ∂(JPL vectors)/∂x, (12|18|21) × len.
-    d_jpl_d_x: DMatrix<f64>,
+    /// ∂(JPL vectors)/∂(all 18 parameters); rows past the model's JPL count are zero.
+    d_jpl_d_full: SMatrix<f64, JPL_MAX, N_FULL>,
 }
 
 fn skew_matrix(v: &Vector3<f64>) -> Matrix3<f64> {
@@ -145,7 +169,7 @@ impl ModelParams {
             full,
             free,
             model: m,
-            d_jpl_d_x: DMatrix::zeros(0, 0),
+            d_jpl_d_full: SMatrix::zeros(),
         };
         out.refresh();
         Ok(out)
@@ -222,8 +246,39 @@ impl ModelParams {
     /// Pixel (px) of world point `p` and ∂q/∂x (2 × len) at the current values. Same errors as
     /// [`CameraModel::project`].
     pub fn project_with_jacobian(&self, p: &Vector3<f64>) -> Result<(Vector2<f64>, DMatrix<f64>)> {
-        let (q, _, d_q_d_jpl) = self.model.project_with_param_jacobian(p)?;
-        Ok((q, d_q_d_jpl * &self.d_jpl_d_x))
+        let mut jac = DMatrix::zeros(2, self.free.len());
+        let q = self.project_with_jacobian_into(p, 1.0, &mut jac, 0)?;
+        Ok((q, jac))
+    }
+
+    /// Pixel (px) of world point `p`, writing `scale · ∂q/∂x` into rows `row` and `row + 1`
+    /// of `jac` (which has [`ModelParams::len`] columns) without allocating: the inner loop
+    /// of the fits. Same errors as [`CameraModel::project`]; `jac` is unchanged on error.
+    ///
+    /// # Panics
+    /// When `jac` has fewer than `row + 2` rows or not `len()` columns (a programming error,
+    /// not an input one).
+    pub fn project_with_jacobian_into(
+        &self,
+        p: &Vector3<f64>,
+        scale: f64,
+        jac: &mut DMatrix<f64>,
+        row: usize,
+    ) -> Result<Vector2<f64>> {
+        assert_eq!(jac.ncols(), self.free.len(), "Jacobian columns");
+        let (q, _, d_q_d_jpl) = self.model.project_with_jpl_jacobian(p)?;
+        for (c, &i) in self.free.iter().enumerate() {
+            let (lo, hi) = JPL_ROWS_OF[i];
+            let (mut ju, mut jv) = (0.0, 0.0);
+            for r in lo..hi {
+                let d = self.d_jpl_d_full[(r, i)];
+                ju += d_q_d_jpl[(0, r)] * d;
+                jv += d_q_d_jpl[(1, r)] * d;
+            }
+            jac[(row, c)] = scale * ju;
+            jac[(row + 1, c)] = scale * jv;
+        }
+        Ok(q)
     }
 
     /// Recompute the model and ∂(JPL)/∂x from `full`.
@@ -258,7 +313,7 @@ impl ModelParams {
 
         // ∂(JPL)/∂(full): a world vector w = Rᵀ·v_cam has ∂w/∂δ = Rᵀ [v_cam]× J_l(δ).
         let n = m.jpl_param_count();
-        let mut d = DMatrix::<f64>::zeros(n, N_FULL);
+        let mut d = SMatrix::<f64, JPL_MAX, N_FULL>::zeros();
         let mut put = |r0: usize, c0: usize, b: &Matrix3<f64>| {
             d.view_mut((r0, c0), (3, 3)).copy_from(b);
         };
@@ -288,7 +343,7 @@ impl ModelParams {
                 d[(18 + k, E0 + k)] = 1.0;
             }
         }
-        self.d_jpl_d_x = d.select_columns(self.free.iter());
+        self.d_jpl_d_full = d;
         self.model = m;
     }
 }

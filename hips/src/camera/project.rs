@@ -1,6 +1,6 @@
 //! Projection of world points to pixels, with analytic Jacobians (spec §2.1, §3.1, §4.1, §7).
 
-use nalgebra::{DMatrix, Matrix2x3, Matrix3, Vector2, Vector3};
+use nalgebra::{DMatrix, Matrix2x3, Matrix3, SMatrix, Vector2, Vector3};
 
 use crate::error::{HipsError, Result};
 
@@ -19,6 +19,9 @@ pub(crate) struct DistortionJacobian {
     /// ∂p′/∂(e0, e1, e2).
     pub d_e: Matrix3<f64>,
 }
+
+/// The most JPL parameters of any model (CAHVORE: C, A, H, V, O, R, E).
+pub(crate) const JPL_MAX: usize = 21;
 
 fn check_point(p: &Vector3<f64>) -> Result<()> {
     for (i, x) in p.iter().enumerate() {
@@ -90,13 +93,24 @@ impl CameraModel {
         &self,
         p: &Vector3<f64>,
     ) -> Result<(Vector2<f64>, Matrix2x3<f64>, DMatrix<f64>)> {
+        let (q, dq_dp, jac) = self.project_with_jpl_jacobian(p)?;
+        let n = self.jpl_param_count();
+        Ok((q, dq_dp, DMatrix::from_fn(2, n, |r, c| jac[(r, c)])))
+    }
+
+    /// As [`CameraModel::project_with_param_jacobian`], without allocating: ∂q/∂(JPL) as a
+    /// fixed 2×21 matrix whose columns past [`CameraModel::jpl_param_count`] are zero.
+    pub(crate) fn project_with_jpl_jacobian(
+        &self,
+        p: &Vector3<f64>,
+    ) -> Result<(Vector2<f64>, Matrix2x3<f64>, SMatrix<f64, 2, JPL_MAX>)> {
         check_point(p)?;
         let pc = p - self.c;
         let dj = self.distort_jac(&pc, p)?;
         let lj = cahv::project_jac(self, &dj.pp, p)?;
         let dq_dp = lj.d_pp * dj.d_p;
         let n = self.jpl_param_count();
-        let mut jac = DMatrix::<f64>::zeros(2, n);
+        let mut jac = SMatrix::<f64, 2, JPL_MAX>::zeros();
         let w = lj.pp_over_range;
         for k in 0..3 {
             jac[(0, k)] = -dq_dp[(0, k)];
@@ -109,12 +123,12 @@ impl CameraModel {
         if n > 12 {
             let dq_do = lj.d_pp * dj.d_o;
             let dq_dr = lj.d_pp * dj.d_r;
-            jac.view_mut((0, 12), (2, 3)).copy_from(&dq_do);
-            jac.view_mut((0, 15), (2, 3)).copy_from(&dq_dr);
+            jac.fixed_view_mut::<2, 3>(0, 12).copy_from(&dq_do);
+            jac.fixed_view_mut::<2, 3>(0, 15).copy_from(&dq_dr);
         }
         if n > 18 {
             let dq_de = lj.d_pp * dj.d_e;
-            jac.view_mut((0, 18), (2, 3)).copy_from(&dq_de);
+            jac.fixed_view_mut::<2, 3>(0, 18).copy_from(&dq_de);
         }
         Ok((lj.q, dq_dp, jac))
     }

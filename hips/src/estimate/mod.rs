@@ -8,6 +8,7 @@
 pub mod bundle;
 pub mod dlt;
 pub mod model_params;
+pub mod normal_lm;
 pub mod online;
 pub mod problem;
 pub mod robust;
@@ -24,5 +25,5 @@ pub use online::OnlineEstimator;
 pub use problem::{LmSettings, ParamModel};
 pub use robust::{OutlierRejection, RobustLoss};
 pub use sample::Sample;
-pub use static_fit::{initial_model, static_fit, FitOptions, FitResult};
+pub use static_fit::{initial_model, static_fit, FitOptions, FitResult, Solver};
 pub use weights::{TransitionWeights, WeightPolicy};

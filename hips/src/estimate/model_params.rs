@@ -30,6 +30,16 @@ impl ParamModel for ModelParams {
         self.project_with_jacobian(p)
     }
 
+    fn write_param_jacobian(
+        &self,
+        p: &Vector3<f64>,
+        scale: f64,
+        jac: &mut DMatrix<f64>,
+        row: usize,
+    ) -> Result<Vector2<f64>> {
+        self.project_with_jacobian_into(p, scale, jac, row)
+    }
+
     fn project_points(&self, points: &[Vector3<f64>]) -> Vec<Result<Vector2<f64>>> {
         let m = self.model();
         points.iter().map(|p| m.project(p)).collect()

@@ -4,7 +4,7 @@
 use crate::camera::CameraModel;
 use crate::error::{HipsError, Result};
 use crate::estimate::sample::Sample;
-use crate::estimate::static_fit::{static_fit, FitOptions, FitResult};
+use crate::estimate::static_fit::{static_fit, FitOptions, FitResult, Solver};
 use crate::estimate::weights::WeightPolicy;
 
 /// The On-Line HIPS estimator of one camera.
@@ -86,9 +86,23 @@ impl OnlineEstimator {
 
     /// Refit eq. 2 warm-started from the current model; the model is replaced only when the
     /// fit succeeds.
+    ///
+    /// The solve uses [`Solver::NormalEquations`] (the start is next to the optimum); should
+    /// that fail, the same fit is run with the solver of the options (by default the
+    /// `levenberg-marquardt` crate) before an error is returned.
     pub fn refit(&mut self) -> Result<&FitResult> {
         let samples = self.weighted_samples();
-        let fit = static_fit(&samples, Some(&self.model), &self.options)?;
+        let warm = FitOptions {
+            solver: Solver::NormalEquations,
+            ..self.options.clone()
+        };
+        let fit = match static_fit(&samples, Some(&self.model), &warm) {
+            Ok(fit) => fit,
+            Err(_) if self.options.solver != Solver::NormalEquations => {
+                static_fit(&samples, Some(&self.model), &self.options)?
+            }
+            Err(e) => return Err(e),
+        };
         self.model = fit.model.clone();
         Ok(self.last.insert(fit))
     }

@@ -24,6 +24,21 @@ pub trait ParamModel {
     /// Pixel (px) of a world point (m) and ∂q/∂x (2 × param_count).
     fn project_with_param_jacobian(&self, p: &Vector3<f64>)
         -> Result<(Vector2<f64>, DMatrix<f64>)>;
+    /// Pixel (px) of a world point (m), writing `scale · ∂q/∂x` into rows `row`, `row + 1` of
+    /// `jac` (param_count columns). The default allocates; implementations override it to
+    /// keep the fits' inner loop free of allocation.
+    fn write_param_jacobian(
+        &self,
+        p: &Vector3<f64>,
+        scale: f64,
+        jac: &mut DMatrix<f64>,
+        row: usize,
+    ) -> Result<Vector2<f64>> {
+        let (q, jq) = self.project_with_param_jacobian(p)?;
+        jac.view_mut((row, 0), (2, jq.ncols()))
+            .zip_apply(&jq, |a, b| *a = scale * b);
+        Ok(q)
+    }
     /// Pixels (px) of many world points (m) at the current values, without Jacobians.
     fn project_points(&self, points: &[Vector3<f64>]) -> Vec<Result<Vector2<f64>>> {
         points
@@ -122,10 +137,8 @@ impl<P: ParamModel> LeastSquaresProblem<f64, Dyn, Dyn> for CameraProblem<'_, P> 
             if w == 0.0 {
                 continue;
             }
-            if let Ok((_, jq)) = self.model.project_with_param_jacobian(&s.point) {
-                j.view_mut((2 * i, 0), (2, n))
-                    .zip_apply(&jq, |a, b| *a = w * b);
-            }
+            // A point that does not project keeps zero rows (its residual is the penalty).
+            let _ = self.model.write_param_jacobian(&s.point, w, &mut j, 2 * i);
         }
         Some(j)
     }
@@ -256,12 +269,7 @@ pub fn optimum_stats<P: ParamModel>(
     let mut ssr = 0.0;
     for (row, &i) in used.iter().enumerate() {
         let s = &samples[i];
-        let (q, jq) = model.project_with_param_jacobian(&s.point)?;
-        let w = weights[i].sqrt();
-        for c in 0..n {
-            j[(2 * row, c)] = w * jq[(0, c)];
-            j[(2 * row + 1, c)] = w * jq[(1, c)];
-        }
+        let q = model.write_param_jacobian(&s.point, weights[i].sqrt(), &mut j, 2 * row)?;
         ssr += weights[i] * (q - s.pixel).norm_squared();
     }
     let dof = 2 * used.len() as i64 - n as i64;
@@ -289,7 +297,9 @@ pub fn optimum_stats<P: ParamModel>(
     for (c, s) in scale.iter().enumerate() {
         js.column_mut(c).scale_mut(1.0 / s);
     }
-    let svd = js.svd(false, true);
+    // The singular values and right vectors of Js are those of its n × n R factor: a QR of
+    // the 2N × n matrix and an SVD of R cost far less than an SVD of Js.
+    let svd = js.qr().r().svd(false, true);
     let v_t = svd.v_t.ok_or_else(|| HipsError::FitFailed {
         what: "covariance".into(),
         reason: "SVD did not return V".into(),

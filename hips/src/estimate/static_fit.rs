@@ -9,6 +9,7 @@ use nalgebra::{DMatrix, DVector, Vector2};
 use crate::camera::{CameraModel, FitSet, ModelKind, ModelParams, ParamSpec};
 use crate::error::{HipsError, Result};
 use crate::estimate::dlt::dlt_cahv;
+use crate::estimate::normal_lm::solve_normal;
 use crate::estimate::problem::{optimum_stats, solve, LmSettings, ParamModel};
 use crate::estimate::robust::{OutlierRejection, RobustLoss};
 use crate::estimate::sample::{check_geometry, validate_samples, Sample};
@@ -29,6 +30,20 @@ pub struct FitOptions {
     pub max_irls_rounds: usize,
     /// Stopping rules of each LM solve.
     pub lm: LmSettings,
+    /// Which Levenberg–Marquardt implementation solves the fit.
+    pub solver: Solver,
+}
+
+/// The Levenberg–Marquardt implementation of a fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Solver {
+    /// The `levenberg-marquardt` crate (minpack's lmder, QR of the whole Jacobian): robust
+    /// from far starts. The Static fits use it.
+    #[default]
+    Minpack,
+    /// LM on the n × n normal equations ([`crate::estimate::normal_lm`]): the same optimum,
+    /// several times faster per iteration; for warm starts (the On-Line refit).
+    NormalEquations,
 }
 
 impl Default for FitOptions {
@@ -46,6 +61,7 @@ impl Default for FitOptions {
             outliers: None,
             max_irls_rounds: 20,
             lm: LmSettings::default(),
+            solver: Solver::Minpack,
         }
     }
 }
@@ -244,7 +260,12 @@ pub fn static_fit(
             let w: Vec<f64> = (0..n)
                 .map(|i| if active[i] { base[i] * robust[i] } else { 0.0 })
                 .collect();
-            let (p, outcome) = solve(params, &sorted, &w, &options.lm, "static fit")?;
+            let (p, outcome) = match options.solver {
+                Solver::Minpack => solve(params, &sorted, &w, &options.lm, "static fit")?,
+                Solver::NormalEquations => {
+                    solve_normal(params, &sorted, &w, &options.lm, "static fit")?
+                }
+            };
             params = p;
             evaluations += outcome.evaluations;
             if options.loss == RobustLoss::Squared {
