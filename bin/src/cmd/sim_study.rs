@@ -70,6 +70,14 @@ pub struct Args {
     /// Tool-pitch window of the working-branch preplan (degrees below horizontal, MIN,MAX).
     #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [0.0, 90.0])]
     pub preplan_pitch_deg: Vec<f64>,
+    /// Also run On-Line HIPS with these transition weights (comma separated: `linear:S`,
+    /// `const:W`, `exp:G`, `last:K:W`; preplan W = 1), each as `online_<weights>`.
+    #[arg(long, value_delimiter = ',')]
+    pub online_weights: Vec<String>,
+    /// Fiducial noise σ of the oracle (px; the protocol's is 0.5; paper and drift variants).
+    /// 0 shows the methods' bias.
+    #[arg(long, default_value_t = 0.5)]
+    pub sigma_px: f64,
     /// Only these grid indices (0–59, comma separated), e.g. for a quick look.
     #[arg(long, value_delimiter = ',')]
     pub targets: Option<Vec<usize>>,
@@ -86,12 +94,32 @@ fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
         },
         (PreplanArg::Working, w) => anyhow::bail!("--preplan-pitch-deg {w:?}: give MIN,MAX"),
     };
+    if !(args.sigma_px.is_finite() && args.sigma_px >= 0.0) {
+        anyhow::bail!("--sigma-px {}: give a noise σ ≥ 0 in pixels", args.sigma_px);
+    }
+    if variant == Variant::Realistic && args.sigma_px != 0.5 {
+        anyhow::bail!(
+            "--sigma-px is the oracle's noise; the realistic variant detects the tag in \
+             rendered images"
+        );
+    }
+    setup.sigma_px = args.sigma_px;
+    let mut methods = if args.paper_only {
+        Method::paper_methods()
+    } else {
+        Method::all_methods()
+    };
+    for text in &args.online_weights {
+        let transition = text
+            .parse()
+            .with_context(|| format!("--online-weights {text}"))?;
+        let m = Method::OnlineWeighted { transition };
+        if !methods.contains(&m) {
+            methods.push(m);
+        }
+    }
     let options = RunOptions {
-        methods: if args.paper_only {
-            Method::paper_methods()
-        } else {
-            Method::all_methods()
-        },
+        methods,
         grid_subset: args.targets.clone(),
         ..RunOptions::default()
     };

@@ -124,9 +124,81 @@ impl WeightPolicy {
     }
 }
 
+impl std::fmt::Display for TransitionWeights {
+    /// The form [`TransitionWeights::from_str`](std::str::FromStr) reads: `linear:S`,
+    /// `const:W`, `exp:G`, `last:K:W`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TransitionWeights::Linear { scale } => write!(f, "linear:{scale}"),
+            TransitionWeights::Constant { weight } => write!(f, "const:{weight}"),
+            TransitionWeights::Exponential { growth } => write!(f, "exp:{growth}"),
+            TransitionWeights::LastK { k, weight } => write!(f, "last:{k}:{weight}"),
+        }
+    }
+}
+
+impl std::str::FromStr for TransitionWeights {
+    type Err = HipsError;
+
+    /// `linear:S` (W_j = S·j, the paper's is `linear:1`), `const:W`, `exp:G` (W_j = G^(j−1)),
+    /// `last:K:W` (the newest K samples weighted W). Values are checked as in
+    /// [`WeightPolicy::validate`].
+    fn from_str(text: &str) -> Result<Self> {
+        let bad = |reason: String| HipsError::InvalidSetting {
+            what: format!("transition weights `{text}`"),
+            reason,
+        };
+        let num = |v: &str| -> Result<f64> {
+            v.trim()
+                .parse::<f64>()
+                .map_err(|e| bad(format!("`{v}` is not a number: {e}")))
+        };
+        let parts: Vec<&str> = text.trim().split(':').collect();
+        let w = match parts.as_slice() {
+            ["linear", s] => TransitionWeights::Linear { scale: num(s)? },
+            ["const", w] => TransitionWeights::Constant { weight: num(w)? },
+            ["exp", g] => TransitionWeights::Exponential { growth: num(g)? },
+            ["last", k, w] => TransitionWeights::LastK {
+                k: k.trim()
+                    .parse()
+                    .map_err(|e| bad(format!("`{k}` is not a count: {e}")))?,
+                weight: num(w)?,
+            },
+            _ => {
+                return Err(bad(
+                    "expected linear:S, const:W, exp:G or last:K:W".to_string()
+                ))
+            }
+        };
+        WeightPolicy {
+            preplan: 1.0,
+            transition: w,
+        }
+        .validate()
+        .map_err(|e| bad(e.to_string()))?;
+        Ok(w)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn transition_weights_parse_and_print_the_same() {
+        for text in ["linear:1", "const:10", "exp:1.5", "last:5:2"] {
+            let w: TransitionWeights = text.parse().unwrap();
+            assert_eq!(w.to_string(), text);
+        }
+        let w: TransitionWeights = "linear:2".parse().unwrap();
+        assert_eq!(w, TransitionWeights::Linear { scale: 2.0 });
+        for bad in [
+            "", "linear", "linear:x", "exp:0", "const:-1", "last:2", "cubic:3",
+        ] {
+            let e = bad.parse::<TransitionWeights>().unwrap_err();
+            assert!(e.to_string().contains(bad), "{bad}: {e}");
+        }
+    }
 
     #[test]
     fn paper_policy_is_linear_newest_most() {

@@ -15,12 +15,12 @@ pub enum Method {
     Static,
     /// On-Line HIPS (eq. 2) with the paper's weights W_j = j, preplan W = 1.
     Online,
-    /// Improvement: On-Line HIPS with exponentially growing transition weights
-    /// W_j = growth^(j−1) (preplan W = 1): the newest, closest samples dominate the local fit.
-    /// Same data as `Online`.
-    OnlineExp {
-        /// Ratio between consecutive transition weights.
-        growth: f64,
+    /// On-Line HIPS (eq. 2) with other transition weights (preplan W = 1), e.g. exponentially
+    /// growing W_j = 1.5^(j−1): the newest, closest samples dominate the local fit. Same data
+    /// as `Online`; named `online_` + the weights (`online_exp1.5`, `online_const10`).
+    OnlineWeighted {
+        /// The transition weights.
+        transition: TransitionWeights,
     },
     /// Improvement: On-Line HIPS with the joint kinematic + camera ("bundle") fit: link and
     /// joint-offset corrections estimated together with both cameras from the same 40 + 20
@@ -37,7 +37,9 @@ impl Method {
     /// The paper's three and every improvement.
     pub fn all_methods() -> Vec<Method> {
         let mut m = Self::paper_methods();
-        m.push(Method::OnlineExp { growth: 1.5 });
+        m.push(Method::OnlineWeighted {
+            transition: TransitionWeights::Exponential { growth: 1.5 },
+        });
         m.push(Method::OnlineBundle);
         m
     }
@@ -53,7 +55,9 @@ impl Method {
             Method::Standard => "standard".into(),
             Method::Static => "static".into(),
             Method::Online => "online".into(),
-            Method::OnlineExp { growth } => format!("online_exp{growth}"),
+            Method::OnlineWeighted { transition } => {
+                format!("online_{}", transition.to_string().replace(':', ""))
+            }
             Method::OnlineBundle => "online_bundle".into(),
         }
     }
@@ -83,10 +87,10 @@ impl Method {
             Method::Online => {
                 ctx.online(arm, sensor, WeightPolicy::paper(), &FitOptions::default())
             }
-            Method::OnlineExp { growth } => {
+            Method::OnlineWeighted { transition } => {
                 let policy = WeightPolicy {
                     preplan: 1.0,
-                    transition: TransitionWeights::Exponential { growth: *growth },
+                    transition: *transition,
                 };
                 ctx.online(arm, sensor, policy, &FitOptions::default())
             }
