@@ -304,11 +304,13 @@ fn move_puts_the_tool_on_a_pixel_target_static_and_online() {
     // before anything is sent, and the error says why.
     let tight = temp_dir("move-tight");
     let tight_rig = rig_file(&tight, "");
-    let text = std::fs::read_to_string(&tight_rig).unwrap().replace(
-        "workspace_max_mm = [800.0, 800.0, 800.0]",
+    let text = std::fs::read_to_string(&tight_rig).unwrap();
+    let tightened = text.replace(
+        "workspace_max_mm = [800.0, 800.0, 400.0]",
         "workspace_max_mm = [800.0, 800.0, 100.0]",
     );
-    std::fs::write(&tight_rig, text).unwrap();
+    assert_ne!(tightened, text, "the rig file's workspace line changed");
+    std::fs::write(&tight_rig, tightened).unwrap();
     let out = hips_cmd(&[
         "move",
         "--rig",

@@ -40,12 +40,21 @@ fn two_noise_free_targets_write_the_documented_json() {
     let m = &doc["methods"];
     let mean = |k: &str| m[k]["mean_mm"].as_f64().unwrap_or(f64::NAN);
     for k in ["standard", "static", "online", "online_linear2"] {
-        assert_eq!(m[k]["errors_mm"].as_array().map(|a| a.len()), Some(2), "{k}");
+        assert_eq!(
+            m[k]["errors_mm"].as_array().map(|a| a.len()),
+            Some(2),
+            "{k}"
+        );
         assert!(m[k]["sigma3_mm"].as_f64().is_some() && m[k]["max_mm"].as_f64().is_some());
     }
     // Noise-free, the paper's ordering holds target by target.
     assert!(mean("standard") > 10.0, "standard {}", mean("standard"));
-    assert!(mean("online") < mean("static"), "{} vs {}", mean("online"), mean("static"));
+    assert!(
+        mean("online") < mean("static"),
+        "{} vs {}",
+        mean("online"),
+        mean("static")
+    );
     assert!(mean("online") < 1.5, "online {}", mean("online"));
     let table = String::from_utf8_lossy(&out.stdout);
     assert!(table.contains("online_linear2"), "{table}");
@@ -53,7 +62,13 @@ fn two_noise_free_targets_write_the_documented_json() {
 
 #[test]
 fn bad_options_are_refused_by_name() {
-    let out = hips(&["sim-study", "--online-weights", "cubic:2", "--targets", "22"]);
+    let out = hips(&[
+        "sim-study",
+        "--online-weights",
+        "cubic:2",
+        "--targets",
+        "22",
+    ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("cubic:2") && err.contains("linear:S"), "{err}");

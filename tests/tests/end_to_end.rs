@@ -82,9 +82,13 @@ fn tracker() -> AprilTagTracker {
     .unwrap()
 }
 
+/// The paper arm with the set-up's joint limits (the servo driver's ±3 rad), so the IK never
+/// picks a goal the driver refuses.
 fn kinematics(setup: &StudySetup) -> ChainKinematics {
     ChainKinematics::new(
-        Chain::paper_arm(),
+        Chain::paper_arm()
+            .with_joint_limits(&setup.arm.limits_rad)
+            .unwrap(),
         IkOptions::tool_pitch(setup.tool_pitch_rad),
     )
 }
@@ -137,7 +141,7 @@ fn backlash_on_sim_arm(
     )
     .with_nominal_models(s.nominal_cameras.clone());
     if calibrate {
-        let preplan = study_preplan(&s, 2000).unwrap();
+        let preplan = study_preplan(&s, 8000).unwrap();
         hips.run_preplan(&preplan).unwrap();
         let fits = hips.static_fit().unwrap();
         eprintln!(
@@ -279,7 +283,7 @@ fn calibrate_then_online_move_through_the_driver_and_the_servo_emulator() {
         .with_nominal_models(s.nominal_cameras.clone());
 
     // Calibrate: preplan + Static fit.
-    let preplan = study_preplan(&s, 2000).unwrap();
+    let preplan = study_preplan(&s, 8000).unwrap();
     let obs = hips.run_preplan(&preplan).unwrap();
     let seen = obs
         .iter()

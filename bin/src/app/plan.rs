@@ -33,6 +33,11 @@ pub struct PlanSettings {
     /// For a flat fiducial: its printed face normal in the flange frame and the largest angle
     /// (rad) between it and the direction to each camera; `None` for a point-like fiducial.
     pub facing: Option<([f64; 3], f64)>,
+    /// The fiducial's reach around its centre (m): points this far from the centre along
+    /// each world axis must project inside both images too, so a tag near a border is whole
+    /// in the image, not cut. 0 for a point.
+    #[serde(default)]
+    pub fiducial_radius_m: f64,
 }
 
 /// A run's preplan: the settings, the rig it was made for, and the poses.
@@ -126,6 +131,20 @@ pub fn make_plan(
                 return None;
             }
         }
+        if settings.fiducial_radius_m > 0.0 {
+            for axis in 0..3 {
+                for sign in [-1.0, 1.0] {
+                    let mut e = p;
+                    e[axis] += sign * settings.fiducial_radius_m;
+                    for c in nominal {
+                        let q = c.project(&e).ok()?;
+                        if !inside(&q, image_size(c), 0.0) {
+                            return None;
+                        }
+                    }
+                }
+            }
+        }
         let l = nominal[0].project(&p).ok()?;
         let r = nominal[1].project(&p).ok()?;
         (inside(&l, image_size(&nominal[0]), settings.image_margin_px)
@@ -146,11 +165,21 @@ pub fn make_plan(
 /// of the approach (no poses reaching backwards or wrist-flipped), which matters: the Static fit
 /// absorbs the kinematic error of the configurations it saw (oracle demo, grid targets 5, 18,
 /// 30, 36, 48: Static HIPS 2.5–6.3 mm with it, 5.9–17.3 mm without).
-pub fn plan_settings(rendered_mock_tag: bool, poses: usize, candidates: usize) -> PlanSettings {
+///
+/// `fiducial_size_m` is the side of the tag's black square (or the disc's diameter): the
+/// whole fiducial with its white border, 0.75 of the side around the centre (a tag turned
+/// 45° reaches 0.71), must be in both images.
+pub fn plan_settings(
+    rendered_mock_tag: bool,
+    poses: usize,
+    candidates: usize,
+    fiducial_size_m: f64,
+) -> PlanSettings {
     PlanSettings {
         poses,
         candidates,
         image_margin_px: 20.0,
         facing: rendered_mock_tag.then_some(([-1.0, 0.0, 0.0], 55f64.to_radians())),
+        fiducial_radius_m: 0.75 * fiducial_size_m.max(0.0),
     }
 }

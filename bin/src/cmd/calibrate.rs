@@ -239,6 +239,7 @@ pub fn run(args: Args) -> Result<()> {
             matches!(hw.cameras, RigCameras::Mock(_) | RigCameras::Oracle(_)),
             args.poses.unwrap_or(rig.hips.preplan_poses),
             args.candidates,
+            rig.fiducial.size_mm / 1000.0,
         );
         let chosen = make_plan(&hw.kinematics, &hw.nominal_models, &hw.safety, &settings)?;
         let plan = Plan {

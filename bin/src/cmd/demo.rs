@@ -155,7 +155,12 @@ pub fn run(args: Args) -> Result<()> {
     let writer = DatasetWriter::create(&out.join("samples.jsonl"))?;
 
     // The simulated fiducial is the tag plate with the oracle too: the same poses either way.
-    let settings = plan_settings(true, rig.hips.preplan_poses, args.candidates);
+    let settings = plan_settings(
+        true,
+        rig.hips.preplan_poses,
+        args.candidates,
+        rig.fiducial.size_mm / 1000.0,
+    );
     let poses: Vec<Vec<f64>> =
         make_plan(&hw.kinematics, &hw.nominal_models, &hw.safety, &settings)?
             .into_iter()

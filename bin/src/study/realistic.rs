@@ -2,9 +2,10 @@
 //! fiducial on the simulated arm (ray cast through the drifted CAHVOR models, 3 × 3
 //! supersampled around the plate, blur, noise) and the `vision` AprilTag tracker finds it.
 //!
-//! The fiducial: tag36h11 id 0, 60 mm black square, on a plate at the flange origin facing
+//! The fiducial: tag36h11 id 0, `setup.plate_size_m` (60 mm) black square, on a plate at the flange origin facing
 //! back along the last link (printed face towards −x of the flange; columns along the flange
-//! +y, rows along +z). Background: a textured floor 0.45 m below the base. The target board is
+//! +y, rows along +z). Background: a textured floor 0.80 m below the base, beyond the arm's
+//! 0.75 m reach (nearer, preplan poses low in the workspace put the tag under the floor). The target board is
 //! not drawn (the tool would sit in its plane and the plate would cut through it); the target
 //! cues are the noise-free truth projections of the protocol.
 
@@ -13,13 +14,15 @@ use hips::hardware::{FiducialTracker, StereoCamera};
 use mock_hw::render::{
     Background, Exposure, FiducialPattern, RenderSettings, Renderer, Scene, TagPattern,
 };
-use mock_hw::study::{FiducialSensor, PaperArm, StereoPx, StudyArm, StudySetup};
+use mock_hw::study::{
+    FiducialSensor, PaperArm, StereoPx, StudyArm, StudySetup, REALISTIC_TAG_SIZE_M,
+};
 use mock_hw::{MockError, SceneFn, SimArm, SimClock, SimStereo};
 use nalgebra::Vector3;
 use vision::apriltag::{AprilTagConfig, AprilTagTracker};
 
-/// Width of the fiducial tag's black square (m).
-pub const TAG_SIZE_M: f64 = 0.06;
+/// Depth of the floor below the arm's base (m, +z down): out of the paper arm's reach.
+pub const FLOOR_Z_M: f64 = 0.80;
 
 /// Rendered frames + AprilTag detection.
 pub struct ImageSensor {
@@ -59,20 +62,20 @@ impl FiducialSensor for ImageSensor {
 }
 
 /// The scene for the truth arm at link angles `q`.
-fn scene_of(truth: PaperArm) -> Result<SceneFn, MockError> {
+fn scene_of(truth: PaperArm, tag_size_m: f64) -> Result<SceneFn, MockError> {
     let tag = TagPattern::tag36h11(0)?;
     Ok(Box::new(move |q: &[f64]| {
         let fiducial = truth.flange_fiducial(
             q,
             Vector3::zeros(),
-            TAG_SIZE_M,
+            tag_size_m,
             FiducialPattern::Tag(tag.clone()),
         );
         Scene {
             fiducial,
             board: None,
             background: Some(Background {
-                point: Vector3::new(0.0, 0.0, 0.45),
+                point: Vector3::new(0.0, 0.0, FLOOR_Z_M),
                 normal: Vector3::z(),
             }),
             sky: 0.7,
@@ -93,7 +96,10 @@ pub fn realistic_rig(setup: &StudySetup, seed: u64) -> Result<(StudyArm, ImageSe
         renderers,
         Exposure::default(),
         arm.truth_handle(),
-        scene_of(setup.truth_arm.clone())?,
+        scene_of(
+            setup.truth_arm.clone(),
+            setup.plate_size_m.unwrap_or(REALISTIC_TAG_SIZE_M),
+        )?,
         clock,
         seed ^ 0x00ca_3e5a,
     );

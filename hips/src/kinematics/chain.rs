@@ -255,6 +255,25 @@ impl Chain {
         Ok(self)
     }
 
+    /// The same chain with other joint limits (rad, `(lower, upper)` per joint, base first),
+    /// e.g. a servo's range narrower than the preset's. Errors name the joint.
+    pub fn with_joint_limits(mut self, limits_rad: &[(f64, f64)]) -> Result<Self> {
+        if limits_rad.len() != self.joints.len() {
+            return Err(HipsError::InvalidChain {
+                field: "joint limits".into(),
+                reason: format!(
+                    "{} limit pairs for {} joints",
+                    limits_rad.len(),
+                    self.joints.len()
+                ),
+            });
+        }
+        for (j, (lo, hi)) in self.joints.iter_mut().zip(limits_rad) {
+            j.limits = JointLimits::new(*lo, *hi, &format!("joint `{}`", j.name))?;
+        }
+        Ok(self)
+    }
+
     /// The same chain with the tool point at `tool_m` in the flange frame (m).
     pub fn with_tool(mut self, tool_m: Vector3<f64>) -> Result<Self> {
         self.tool = finite_point(tool_m, "tool")?;
@@ -398,6 +417,20 @@ mod tests {
             JointLimits::new(-1.0, 1.0, "test").unwrap(),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn joint_limits_can_be_narrowed_and_bad_ones_are_named() {
+        let c = Chain::new("c", vec![joint("a"), joint("b")], Origin::identity()).unwrap();
+        let n = c
+            .clone()
+            .with_joint_limits(&[(-0.5, 0.5), (0.0, 1.0)])
+            .unwrap();
+        assert_eq!(n.joints()[0].limits().upper, 0.5);
+        assert!(!n.joints()[1].limits().contains(-0.1));
+        assert!(c.clone().with_joint_limits(&[(-0.5, 0.5)]).is_err());
+        let e = c.with_joint_limits(&[(0.0, 1.0), (1.0, -1.0)]).unwrap_err();
+        assert!(e.to_string().contains('b'), "{e}");
     }
 
     #[test]

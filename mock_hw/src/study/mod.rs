@@ -18,6 +18,6 @@ pub use run::{
     run_study, FiducialSensor, MethodOutcome, ResidualTrace, RunOptions, StereoPx, StudyArm,
     StudyReport,
 };
-pub use setup::{PreplanFamily, StudySetup, Variant};
+pub use setup::{PreplanFamily, StudySetup, Variant, REALISTIC_TAG_SIZE_M};
 pub use stats::ErrorStats;
 pub use targets::paper_target_grid;

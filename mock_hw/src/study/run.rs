@@ -259,6 +259,15 @@ pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f6
             }
         }
         let p = setup.nominal_arm.fk(&q).ok()?;
+        if let Some(size) = setup.plate_size_m {
+            // The whole plate (its corners, a quarter of the side beyond the tag) in view.
+            let rot = setup.nominal_arm.flange_rotation(&q).ok()?;
+            let half = 0.5 * size * 1.25;
+            for (a, b) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                let corner = p + rot * Vector3::new(0.0, a * half, b * half);
+                project_pair(&setup.nominal_cameras, &corner, 10.0)?;
+            }
+        }
         project_pair(&setup.nominal_cameras, &p, 20.0)
     })?;
     Ok(poses.into_iter().map(|p| to_joints(&p.q_rad)).collect())

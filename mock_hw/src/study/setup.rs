@@ -39,6 +39,8 @@ pub const DRIFT_ANGLE_RAD: f64 = std::f64::consts::PI / 180.0;
 pub const DRIFT_SHIFT_M: f64 = 0.005;
 /// Backlash of the realistic variant (full dead band per joint, rad).
 pub const REALISTIC_BACKLASH_RAD: f64 = 0.25 * std::f64::consts::PI / 180.0;
+/// Side of the realistic variant's AprilTag (its black square, m).
+pub const REALISTIC_TAG_SIZE_M: f64 = 0.06;
 /// Encoder resolution of the realistic variant (counts per turn).
 pub const REALISTIC_COUNTS_PER_TURN: u32 = 4096;
 
@@ -91,6 +93,10 @@ pub struct StudySetup {
     /// face normal (−x of the flange) and the direction to each camera that the preplan accepts
     /// (rad); `None` for a point fiducial.
     pub max_view_angle_rad: Option<f64>,
+    /// For a flat fiducial (realistic variant): the plate's side (m, centred on the tool
+    /// point, in the flange's y–z plane). The preplan then wants all four corners inside both
+    /// images, not only the centre; `None` for a point fiducial.
+    pub plate_size_m: Option<f64>,
 }
 
 impl StudySetup {
@@ -133,6 +139,7 @@ impl StudySetup {
             approach_height_m: 0.10,
             tool_pitch_rad: std::f64::consts::FRAC_PI_4,
             max_view_angle_rad: (variant == Variant::Realistic).then_some(55f64.to_radians()),
+            plate_size_m: (variant == Variant::Realistic).then_some(REALISTIC_TAG_SIZE_M),
         })
     }
 
