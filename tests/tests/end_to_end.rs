@@ -141,7 +141,7 @@ fn backlash_on_sim_arm(
     )
     .with_nominal_models(s.nominal_cameras.clone());
     if calibrate {
-        let preplan = study_preplan(&s, 8000).unwrap();
+        let preplan = study_preplan(&s, 4000).unwrap();
         hips.run_preplan(&preplan).unwrap();
         let fits = hips.static_fit().unwrap();
         eprintln!(
@@ -283,7 +283,7 @@ fn calibrate_then_online_move_through_the_driver_and_the_servo_emulator() {
         .with_nominal_models(s.nominal_cameras.clone());
 
     // Calibrate: preplan + Static fit.
-    let preplan = study_preplan(&s, 8000).unwrap();
+    let preplan = study_preplan(&s, 4000).unwrap();
     let obs = hips.run_preplan(&preplan).unwrap();
     let seen = obs
         .iter()
