@@ -96,6 +96,13 @@ pub(crate) fn invert(r: &Vector3<f64>, target: f64) -> Result<(f64, f64), Invert
     let mut rho = if target < hi { target } else { 0.5 * (lo + hi) };
     for _ in 0..200 {
         let g = value(r, rho) - target;
+        // At rounding level: Newton would only hop between neighbouring floats.
+        if g.abs() <= 4.0 * f64::EPSILON * target.max(1.0) {
+            let d = slope(r, rho);
+            if d > 0.0 {
+                return Ok((rho, d));
+            }
+        }
         if g > 0.0 {
             hi = rho;
         } else if g < 0.0 {
@@ -111,7 +118,7 @@ pub(crate) fn invert(r: &Vector3<f64>, target: f64) -> Result<(f64, f64), Invert
         };
         let step = (next - rho).abs();
         rho = next;
-        if step <= 1e-15 * rho.max(1e-300) || hi - lo <= 1e-16 * hi {
+        if step <= 1e-15 * rho.max(1e-300) || hi - lo <= 4.0 * f64::EPSILON * hi {
             let d = slope(r, rho);
             if d > 0.0 {
                 return Ok((rho, d));
@@ -152,6 +159,17 @@ mod tests {
             assert!(d > 0.0);
             assert!((d - slope(&r, rho)).abs() == 0.0);
         }
+    }
+
+    #[test]
+    fn converges_where_newton_hops_between_neighbouring_floats() {
+        // Found by the round-trip property test: Newton alternated between two floats 7 ULP
+        // apart, each step just above the step tolerance, until the iteration limit.
+        let r = Vector3::new(0.03093631165115343, -0.1408866343324366, -0.00676403378431);
+        let target = 1.0152741898176167;
+        let (rho, d) = invert(&r, target).unwrap();
+        assert!((value(&r, rho) - target).abs() <= 4.0 * f64::EPSILON * target);
+        assert!(d > 0.0 && rho * rho < fold_limit_sq(&r));
     }
 
     #[test]

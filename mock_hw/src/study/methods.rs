@@ -3,7 +3,8 @@
 
 use hips::estimate::{FitOptions, TransitionWeights, WeightPolicy};
 
-use super::run::{FiducialSensor, MethodContext, MethodRun, StudyArm};
+use super::approach::{MethodContext, MethodRun};
+use super::run::{FiducialSensor, StudyArm};
 use crate::error::MockError;
 
 /// One positioning method.

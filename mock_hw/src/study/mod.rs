@@ -1,6 +1,7 @@
 //! The paper's simulation study (`paper-study.md`): targets, preplan generator, the methods
 //! and their statistics, on simulated hardware.
 
+pub mod approach;
 pub mod cameras;
 pub mod methods;
 pub mod nominal;

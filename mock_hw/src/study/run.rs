@@ -7,15 +7,14 @@ use std::time::Duration;
 
 use hips::camera::CameraModel;
 use hips::estimate::{
-    bundle_fit, static_fit, BundleOptions, FitOptions, KinematicSelection, OnlineEstimator, Sample,
-    WeightPolicy,
+    bundle_fit, static_fit, BundleOptions, FitOptions, KinematicSelection, Sample,
 };
 use hips::hardware::Arm;
 use hips::hips_loop::Observation;
-use hips::target::triangulate_pixel;
 use nalgebra::{Vector2, Vector3};
 use serde::Serialize;
 
+use super::approach::MethodContext;
 use super::methods::Method;
 use super::nominal::{NominalArm, StudyKinematics};
 use super::paper_arm::PaperArm;
@@ -35,7 +34,7 @@ pub type StereoPx = [Vector2<f64>; 2];
 pub type StudyArm = SimArm<PaperArm>;
 
 /// Time allowed for one arm move (simulated).
-const MOVE_TIMEOUT: Duration = Duration::from_secs(60);
+pub(super) const MOVE_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// Where the fiducial is seen now.
 pub trait FiducialSensor {
@@ -274,18 +273,18 @@ pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f6
 }
 
 /// One observation at a pose.
-struct Sampled {
+pub(super) struct Sampled {
     /// Joints read back (rad).
-    reading: Vec<f64>,
+    pub(super) reading: Vec<f64>,
     /// Fiducial by the kinematics used for the prediction (m, world).
-    point: Vector3<f64>,
+    pub(super) point: Vector3<f64>,
     /// What the sensor saw.
-    seen: Option<StereoPx>,
+    pub(super) seen: Option<StereoPx>,
 }
 
 /// One observation: move, read the joints, observe; the prediction handed to the sensor uses
 /// `kinematics` (the nominal arm, or a corrected one) and `models`.
-fn sample_at<S: FiducialSensor>(
+pub(super) fn sample_at<S: FiducialSensor>(
     kinematics: &NominalArm,
     arm: &mut StudyArm,
     sensor: &mut S,
@@ -495,194 +494,6 @@ pub fn preplan_bundle(
         kinematic_names: fit.kinematic_names,
         options,
     })
-}
-
-/// What a method needs besides the hardware.
-pub struct MethodContext<'a> {
-    /// The set-up.
-    pub setup: &'a StudySetup,
-    /// Static HIPS models (left, right).
-    pub static_models: &'a [CameraModel; 2],
-    /// Preplan samples per camera (nominal FK point, observed pixel), unit weights.
-    pub preplan_samples: &'a [Vec<Sample>; 2],
-    /// The same preplan data as stereo observations (joints read back, both pixels).
-    pub preplan_observations: &'a [Observation],
-    /// The bundle fit of the preplan, when a method needs it.
-    pub bundle: Option<&'a StudyBundle>,
-    /// The target's cue pixels (noise-free truth projection).
-    pub cue_px: &'a StereoPx,
-}
-
-/// What a method run returns besides the final arm position.
-pub struct MethodRun {
-    /// Transition samples the sensor missed.
-    pub missed: usize,
-    /// Newest-sample residuals per camera (px), for methods with a transition.
-    pub residuals: Option<[Vec<f64>; 2]>,
-}
-
-impl MethodContext<'_> {
-    /// Triangulate the target with `models`, solve the nominal IK, command it.
-    pub fn place(
-        &self,
-        models: &[CameraModel; 2],
-        arm: &mut StudyArm,
-    ) -> Result<Vector3<f64>, MockError> {
-        self.place_with(models, &self.setup.nominal_arm, arm)
-    }
-
-    /// Triangulate the target with `models`, solve the IK of `kinematics`, command it.
-    pub fn place_with(
-        &self,
-        models: &[CameraModel; 2],
-        kinematics: &NominalArm,
-        arm: &mut StudyArm,
-    ) -> Result<Vector3<f64>, MockError> {
-        let t = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
-        let q = study_ik(self.setup, kinematics, &t)?;
-        arm.move_to(&q, MOVE_TIMEOUT)?;
-        Ok(t)
-    }
-
-    /// Beyond the paper: On-Line HIPS with the bundle fit. Starts from the preplan's bundle
-    /// (corrected chain + both models); at each of the 20 steps triangulates with the current
-    /// models, solves the corrected chain's IK, samples, and refits the bundle (kinematic
-    /// corrections and both cameras, every sample weighted 1) on preplan + transition
-    /// observations; ends by placing the tool with the corrected chain.
-    pub fn online_bundle(
-        &self,
-        arm: &mut StudyArm,
-        sensor: &mut dyn FiducialSensor,
-    ) -> Result<MethodRun, MockError> {
-        let setup = self.setup;
-        let Some(start) = self.bundle else {
-            return Err(MockError::Config(
-                "online_bundle without a preplan bundle fit".into(),
-            ));
-        };
-        let mut models = start.models.clone();
-        let mut kin = start.arm.clone();
-        let mut obs = self.preplan_observations.to_vec();
-        let offset = setup.approach_offset();
-        let t0 = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
-        let q0 = study_ik(setup, &kin, &(t0 + offset))?;
-        arm.move_to(&q0, MOVE_TIMEOUT)?;
-        let m = setup.transition_steps;
-        let mut residuals = [Vec::with_capacity(m), Vec::with_capacity(m)];
-        let mut missed = 0;
-        for j in 1..=m {
-            let t = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
-            let goal = t + offset * (1.0 - j as f64 / m as f64);
-            let q = study_ik(setup, &kin, &goal)?;
-            let s = sample_at(&kin, arm, &mut SensorRef(sensor), &models, &q)?;
-            let Some(px) = s.seen else {
-                missed += 1;
-                continue;
-            };
-            for k in 0..2 {
-                if let Some(pred) = models[k].pixel(&s.point) {
-                    residuals[k].push((px[k] - pred).norm());
-                }
-            }
-            obs.push(Observation {
-                joints: s.reading,
-                pixels: [Some(px[0]), Some(px[1])],
-                misses: [None, None],
-            });
-            let fit = bundle_fit(
-                setup.nominal_arm.chain(),
-                &obs,
-                [&models[0], &models[1]],
-                &start.options,
-            )?;
-            kin = setup.nominal_arm.corrected(fit.chain);
-            models = fit.models;
-        }
-        self.place_with(&models, &kin, arm)?;
-        Ok(MethodRun {
-            missed,
-            residuals: Some(residuals),
-        })
-    }
-
-    /// The On-Line HIPS approach with `policy` weights and refits by `fit_options`, from the
-    /// static models; ends by placing the tool.
-    pub fn online(
-        &self,
-        arm: &mut StudyArm,
-        sensor: &mut dyn FiducialSensor,
-        policy: WeightPolicy,
-        fit_options: &FitOptions,
-    ) -> Result<MethodRun, MockError> {
-        let setup = self.setup;
-        let mut est = [
-            OnlineEstimator::new(
-                self.preplan_samples[0].clone(),
-                self.static_models[0].clone(),
-                policy,
-                fit_options.clone(),
-            )?,
-            OnlineEstimator::new(
-                self.preplan_samples[1].clone(),
-                self.static_models[1].clone(),
-                policy,
-                fit_options.clone(),
-            )?,
-        ];
-        let models = |e: &[OnlineEstimator; 2]| [e[0].model().clone(), e[1].model().clone()];
-        let offset = setup.approach_offset();
-        let t0 = triangulate_pixel(
-            [&self.static_models[0], &self.static_models[1]],
-            self.cue_px,
-        )?;
-        let q0 = study_ik(setup, &setup.nominal_arm, &(t0 + offset))?;
-        arm.move_to(&q0, MOVE_TIMEOUT)?;
-        let m = setup.transition_steps;
-        let mut residuals = [Vec::with_capacity(m), Vec::with_capacity(m)];
-        let mut missed = 0;
-        for j in 1..=m {
-            let current = models(&est);
-            let t = triangulate_pixel([&current[0], &current[1]], self.cue_px)?;
-            let goal = t + offset * (1.0 - j as f64 / m as f64);
-            let q = study_ik(setup, &setup.nominal_arm, &goal)?;
-            let Sampled { point: p, seen, .. } = sample_at(
-                &setup.nominal_arm,
-                arm,
-                &mut SensorRef(sensor),
-                &current,
-                &q,
-            )?;
-            let Some(px) = seen else {
-                missed += 1;
-                continue;
-            };
-            for k in 0..2 {
-                if let Some(pred) = current[k].pixel(&p) {
-                    residuals[k].push((px[k] - pred).norm());
-                }
-                est[k].add(Sample::new(p, px[k]).with_weight(1.0))?;
-                est[k].refit()?;
-            }
-        }
-        self.place(&models(&est), arm)?;
-        Ok(MethodRun {
-            missed,
-            residuals: Some(residuals),
-        })
-    }
-}
-
-/// Lets a `&mut dyn FiducialSensor` be passed where a generic sensor is expected.
-struct SensorRef<'a>(&'a mut dyn FiducialSensor);
-
-impl FiducialSensor for SensorRef<'_> {
-    fn observe(
-        &mut self,
-        truth_fiducial_m: &Vector3<f64>,
-        predicted_px: Option<StereoPx>,
-    ) -> Result<Option<StereoPx>, MockError> {
-        self.0.observe(truth_fiducial_m, predicted_px)
-    }
 }
 
 #[cfg(test)]
