@@ -17,7 +17,7 @@
 use nalgebra::{Cholesky, DMatrix, DVector, Vector3};
 
 use crate::error::{HipsError, Result};
-use crate::estimate::problem::{LmOutcome, LmSettings, ParamModel};
+use crate::estimate::problem::{check_weight_count, LmOutcome, LmSettings, ParamModel};
 use crate::estimate::sample::Sample;
 
 /// Initial damping λ (dimensionless, on Marquardt's scaling D = diag(JᵀWJ)); small: a warm
@@ -80,12 +80,7 @@ pub fn solve_normal<P: ParamModel>(
     settings: &LmSettings,
     what: &str,
 ) -> Result<(P, LmOutcome)> {
-    if weights.len() != samples.len() {
-        return Err(HipsError::InvalidSetting {
-            what: format!("{what} weights"),
-            reason: format!("{} weights for {} samples", weights.len(), samples.len()),
-        });
-    }
+    check_weight_count(samples, weights, what)?;
     let n = model.param_count();
     let w: Vec<f64> = weights.iter().map(|w| w.max(0.0)).collect();
     let sqrt_w: Vec<f64> = w.iter().map(|w| w.sqrt()).collect();

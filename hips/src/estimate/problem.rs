@@ -172,6 +172,17 @@ pub fn residuals_px<P: ParamModel>(model: &P, samples: &[Sample]) -> Result<Vec<
         .collect()
 }
 
+/// One weight per sample, or an error naming the fit (`what`).
+pub(crate) fn check_weight_count(samples: &[Sample], weights: &[f64], what: &str) -> Result<()> {
+    if weights.len() != samples.len() {
+        return Err(HipsError::InvalidSetting {
+            what: format!("{what} weights"),
+            reason: format!("{} weights for {} samples", weights.len(), samples.len()),
+        });
+    }
+    Ok(())
+}
+
 /// Minimise Σ w_i |π(P_i; x) − q_i|² from the model's current values. `weights[i]` is the
 /// effective weight of sample i (0 = unused). The samples with weight > 0 must all project
 /// at the start (checked, naming the sample); `what` names the fit in errors.
@@ -182,12 +193,7 @@ pub fn solve<P: ParamModel>(
     settings: &LmSettings,
     what: &str,
 ) -> Result<(P, LmOutcome)> {
-    if weights.len() != samples.len() {
-        return Err(HipsError::InvalidSetting {
-            what: format!("{what} weights"),
-            reason: format!("{} weights for {} samples", weights.len(), samples.len()),
-        });
-    }
+    check_weight_count(samples, weights, what)?;
     let points: Vec<Vector3<f64>> = samples.iter().map(|s| s.point).collect();
     let start = model.project_points(&points);
     for (i, s) in samples.iter().enumerate() {
