@@ -101,6 +101,21 @@ pub struct ChartStyle<'s> {
 }
 
 /// A chart of numbered series (values 1…n on x), one line with dots per (name, values).
+/// The project's legend: the chart's series labels in a white box with a black border at
+/// `position`.
+pub fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(position)
+        .draw()
+        .map_err(plot_err("legend"))
+}
+
 pub fn line_chart(path: &Path, style: &ChartStyle, series: &[(String, Vec<f64>)]) -> Result<()> {
     let n = series.iter().map(|s| s.1.len()).max().unwrap_or(0);
     let top = series
@@ -142,13 +157,7 @@ pub fn line_chart(path: &Path, style: &ChartStyle, series: &[(String, Vec<f64>)]
                 .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled())))
                 .map_err(plot_err(name))?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(style.legend.clone())
-            .draw()
-            .map_err(plot_err("legend"))?;
+        draw_legend(&mut chart, style.legend.clone())?;
         Ok(())
     })
 }

@@ -12,7 +12,7 @@ use hips::estimate::{FitResult, Sample};
 use nalgebra::Vector2;
 use plotters::prelude::*;
 
-use crate::plot::{plot_err, write_png};
+use crate::plot::{draw_legend, plot_err, write_png};
 use serde_json::{json, Value};
 
 /// The image grid coverage is counted on (columns, rows).
@@ -181,13 +181,7 @@ pub fn residual_plot(path: &Path, title: &str, samples: &[Sample], fit: &FitResu
             .map_err(plot_err("predicted"))?
             .label("predicted (fitted model, nominal FK)")
             .legend(move |(x, y)| Cross::new((x + 10, y), 4, red.stroke_width(1)));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(plot_err("legend"))?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
 }

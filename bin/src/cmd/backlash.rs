@@ -16,7 +16,7 @@ use serde_json::json;
 use crate::app::hardware::{open_rig, OpenOptions};
 use crate::app::mock_rig::rig_or_default;
 use crate::app::motion::{confirm_motion, load_models};
-use crate::plot::{plot_err, write_png, PALETTE};
+use crate::plot::{draw_legend, plot_err, write_png, PALETTE};
 use crate::rig::LoadedRig;
 
 /// Measure each joint's backlash with the cameras.
@@ -276,13 +276,7 @@ fn hysteresis_plot(path: &std::path::Path, run: &BacklashRun, rig: &str) -> Resu
                     .label(enc_name)
                     .legend(move |(x, y)| Cross::new((x + 10, y), 4, color.stroke_width(1)));
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
-                .map_err(plot_err("legend"))?;
+            draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
         Ok(())
     })
