@@ -2,12 +2,14 @@
 //! the camera model and the ray is shaded by the [`Scene`]. Distortion is therefore exact.
 //!
 //! Speed: pixels inside regions of interest (the projected fiducial plate and target board,
-//! with a margin) are supersampled; elsewhere either one ray per pixel (cached once per camera)
-//! or a flat value is used.
+//! with a margin) are supersampled; elsewhere either one ray per pixel or a flat value is used.
+//! Outside the regions of interest only the background and the sky can be seen, and the camera
+//! does not move, so those single-ray values are traced once and kept until the background
+//! changes.
 
 use nalgebra::{Vector2, Vector3};
 
-use super::scene::Scene;
+use super::scene::{Background, Scene};
 
 /// The geometry a renderer needs from a camera model (world frame, metres; pixels per
 /// `docs/conventions.md`).
@@ -23,7 +25,8 @@ pub trait RayModel {
 /// What is drawn outside the regions of interest.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outside {
-    /// One ray per pixel through its centre (rays cached per camera).
+    /// One ray per pixel through its centre, shaded with the background and the sky only
+    /// (traced once per camera and background, then reused).
     SingleSample,
     /// A constant reflectance, nothing is traced.
     Flat(f64),
@@ -105,14 +108,19 @@ pub fn bounding_roi<M: RayModel>(
     })
 }
 
-/// A pixel-centre ray (origin, unit direction), stored compactly.
-type CachedRay = (Vector3<f32>, Vector3<f32>);
+/// The single-ray image of a scene's static part (background and sky), and what it was traced
+/// for.
+struct StaticImage {
+    background: Option<Background>,
+    sky: f64,
+    values: Vec<f64>,
+}
 
-/// Renders scenes for one camera model; keeps the per-pixel ray cache.
+/// Renders scenes for one camera model; keeps the image of the static background.
 pub struct Renderer<M: RayModel> {
     model: M,
     settings: RenderSettings,
-    centre_rays: Option<Vec<Option<CachedRay>>>,
+    static_image: Option<StaticImage>,
 }
 
 impl<M: RayModel> Renderer<M> {
@@ -121,7 +129,7 @@ impl<M: RayModel> Renderer<M> {
         Self {
             model,
             settings,
-            centre_rays: None,
+            static_image: None,
         }
     }
 
@@ -166,23 +174,38 @@ impl<M: RayModel> Renderer<M> {
         }
     }
 
-    fn ensure_cache(&mut self) {
-        if self.centre_rays.is_some() {
+    /// Trace the pixel centres against the background and sky of `scene`, unless the kept
+    /// image was traced for the same ones.
+    fn ensure_static_image(&mut self, scene: &Scene) {
+        if matches!(&self.static_image,
+            Some(s) if s.background == scene.background && s.sky == scene.sky)
+        {
             return;
         }
+        let backdrop = Scene {
+            fiducial: None,
+            board: None,
+            background: scene.background.clone(),
+            sky: scene.sky,
+        };
         let (w, h) = self.model.image_size();
-        let mut rays = Vec::with_capacity((w * h) as usize);
+        let mut values = Vec::with_capacity((w * h) as usize);
         for y in 0..h {
             for x in 0..w {
                 let q = Vector2::new(f64::from(x), f64::from(y));
-                rays.push(
+                values.push(
                     self.model
                         .ray(&q)
-                        .map(|(o, d)| (o.cast::<f32>(), d.cast::<f32>())),
+                        .map(|(o, d)| backdrop.shade(&o, &d))
+                        .unwrap_or(backdrop.sky),
                 );
             }
         }
-        self.centre_rays = Some(rays);
+        self.static_image = Some(StaticImage {
+            background: backdrop.background,
+            sky: backdrop.sky,
+            values,
+        });
     }
 
     /// Reflectance image of `scene` (row-major, `w·h` values in 0…1).
@@ -190,7 +213,7 @@ impl<M: RayModel> Renderer<M> {
         let (w, h) = self.model.image_size();
         let rois = self.rois(scene);
         if self.settings.outside == Outside::SingleSample {
-            self.ensure_cache();
+            self.ensure_static_image(scene);
         }
         let mut out = vec![0.0; (w * h) as usize];
         for y in 0..h {
@@ -202,10 +225,9 @@ impl<M: RayModel> Renderer<M> {
                     match self.settings.outside {
                         Outside::Flat(v) => v,
                         Outside::SingleSample => self
-                            .centre_rays
+                            .static_image
                             .as_ref()
-                            .and_then(|c| c[idx])
-                            .map(|(o, d)| scene.shade(&o.cast::<f64>(), &d.cast::<f64>()))
+                            .and_then(|s| s.values.get(idx).copied())
                             .unwrap_or(scene.sky),
                     }
                 };

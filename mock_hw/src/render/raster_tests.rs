@@ -93,3 +93,30 @@ fn single_sample_outside_traces_the_background() {
     assert!(distinct > 100, "texture should vary, {distinct}");
     assert!(img.iter().all(|v| (0.2..=0.6).contains(v)));
 }
+
+#[test]
+fn kept_background_is_retraced_when_the_background_changes() {
+    let model = Pinhole::new(100.0, (40, 40));
+    let mut r = Renderer::new(model, RenderSettings::default());
+    let floor = |z: f64| crate::render::Background {
+        point: Vector3::new(0.0, 0.0, z),
+        normal: Vector3::z(),
+    };
+    let mut scene = disc_scene(Vector3::new(0.0, 0.0, 0.5));
+    scene.background = Some(floor(1.0));
+    let first = r.render(&scene);
+    scene.background = Some(floor(1.37));
+    let second = r.render(&scene);
+    // A corner pixel is outside the plate's region: it must show the new floor, traced alone.
+    let q = Vector2::new(0.0, 0.0);
+    let (o, d) = r.model().ray(&q).unwrap();
+    let want = Scene {
+        fiducial: None,
+        ..scene.clone()
+    }
+    .shade(&o, &d);
+    assert!((second[0] - want).abs() < 1e-12, "{} vs {want}", second[0]);
+    assert!((first[0] - second[0]).abs() > 1e-3, "the floor moved");
+    // The plate's centre is drawn in both.
+    assert!((second[(20 * 40 + 20) as usize] - INK_REFLECTANCE).abs() < 1e-9);
+}
