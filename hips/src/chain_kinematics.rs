@@ -31,6 +31,16 @@ impl Kinematics for ChainKinematics {
         self.chain.dof()
     }
 
+    fn lower_limits_rad(&self) -> Option<Vec<f64>> {
+        Some(
+            self.chain
+                .joints()
+                .iter()
+                .map(|j| j.limits().lower)
+                .collect(),
+        )
+    }
+
     fn fiducial_position(&self, q: &[f64]) -> Result<Vector3<f64>> {
         self.chain.fiducial_position(q)
     }

@@ -13,8 +13,8 @@ use nalgebra::{Vector2, Vector3};
 use crate::camera::CameraModel;
 use crate::error::{HipsError, Result};
 use crate::estimate::{static_fit, FitOptions, FitResult, OnlineEstimator, Sample, WeightPolicy};
-use crate::hardware::{Arm, FiducialTracker, StereoCamera};
-use crate::planner::{subdivide, Kinematics, PlannerSettings};
+use crate::hardware::{Arm, Detection, FiducialTracker, StereoCamera};
+use crate::planner::{take_up_waypoint, Kinematics, PlannerSettings};
 use crate::target::{Target, TargetEstimate};
 use crate::uncertainty::{predict_target_uncertainty, TargetUncertainty};
 
@@ -66,6 +66,19 @@ pub type ObserverError = Box<dyn std::error::Error + Send + Sync + 'static>;
 pub type Observer =
     Box<dyn FnMut(&ObservationEvent<'_>) -> std::result::Result<(), ObserverError> + Send>;
 
+/// Where the loop takes a fiducial's pixel from, for a detection that has corners (a tag).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TagCentre {
+    /// The detector's centre: the intersection of the quad's diagonals in the distorted image.
+    Detector,
+    /// The centre recomputed from the four corners through the nominal camera models'
+    /// distortion ([`CameraModel::square_centre_px`]); the detector's centre without nominal
+    /// models or where that fails. The default: through a distorting lens the diagonals of a
+    /// large tag miss its centre by pixels.
+    #[default]
+    UndistortedCorners,
+}
+
 /// Settings of the loop.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoopSettings {
@@ -79,6 +92,8 @@ pub struct LoopSettings {
     pub planner: PlannerSettings,
     /// Tool axis to ask the IK for (world, unit), if any.
     pub tool_axis: Option<Vector3<f64>>,
+    /// Where a tag's pixel comes from.
+    pub tag_centre: TagCentre,
 }
 
 impl Default for LoopSettings {
@@ -89,6 +104,7 @@ impl Default for LoopSettings {
             policy: WeightPolicy::paper(),
             planner: PlannerSettings::default(),
             tool_axis: None,
+            tag_centre: TagCentre::default(),
         }
     }
 }
@@ -261,7 +277,9 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         {
             let predicted = self.models.as_ref().and_then(|m| m[k].project(&p).ok());
             match self.tracker.find(image, predicted) {
-                Ok(Some(d)) if d.center.iter().all(|x| x.is_finite()) => pixels[k] = Some(d.center),
+                Ok(Some(d)) if d.center.iter().all(|x| x.is_finite()) => {
+                    pixels[k] = Some(self.centre_of(k, &d));
+                }
                 Ok(Some(_)) => misses[k] = Some("detection centre is not finite".into()),
                 Ok(None) => misses[k] = Some("fiducial not seen".into()),
                 Err(e) => misses[k] = Some(format!("tracker: {e}")),
@@ -272,6 +290,24 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             pixels,
             misses,
         })
+    }
+
+    /// The pixel of detection `d` in camera `k` by [`LoopSettings::tag_centre`].
+    fn centre_of(&self, k: usize, d: &Detection) -> Vector2<f64> {
+        if self.settings.tag_centre == TagCentre::Detector {
+            return d.center;
+        }
+        match (&d.corners, self.nominal.as_ref().map(|m| &m[k])) {
+            (Some(corners), Some(model)) => match model.square_centre_px(corners) {
+                Ok(q) if q.iter().all(|x| x.is_finite()) => q,
+                Ok(_) => d.center,
+                Err(e) => {
+                    tracing::debug!("camera {k}: keeping the detector's tag centre: {e}");
+                    d.center
+                }
+            },
+            _ => d.center,
+        }
     }
 
     fn move_to(&mut self, goal: &[f64], what: &str) -> Result<Vec<f64>> {
@@ -297,6 +333,15 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             .move_to(goal, timeout)
             .map_err(hw(format!("moving {what}")))?;
         finite_reading(joints, &format!("after moving {what}"))
+    }
+
+    /// Read the joints now (rad); `when` names the moment in an error.
+    fn read_now(&mut self, when: &str) -> Result<Vec<f64>> {
+        let joints = self
+            .arm
+            .read_joints()
+            .map_err(hw(format!("reading the joints {when}")))?;
+        finite_reading(joints, when)
     }
 
     /// Run the preplanned trajectory: move to each pose, read the joints back, observe.
@@ -325,9 +370,22 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             });
         }
         self.preplan = done;
+        let takeup = self.settings.planner.backlash_takeup_rad;
+        let mut current = None;
         for (i, pose) in poses.iter().enumerate().skip(self.preplan.len()) {
             let what = format!("to preplan pose {i}");
+            if takeup > 0.0 {
+                let from = match current.take() {
+                    Some(q) => q,
+                    None => self.read_now("before the preplan")?,
+                };
+                let lower = self.kinematics.lower_limits_rad();
+                if let Some(w) = take_up_waypoint(&from, pose, takeup, lower.as_deref()) {
+                    self.move_to(&w, &format!("{what} (backlash take-up)"))?;
+                }
+            }
             let joints = self.move_to(pose, &what)?;
+            current = Some(joints.clone());
             let obs = self.observe(joints, &what)?;
             self.notify(EventKind::Preplan { index: i }, pose, &obs)?;
             self.preplan.push(obs);
@@ -392,18 +450,15 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         }
         let planner = self.settings.planner;
         let axis = self.settings.tool_axis;
-        let mut current = finite_reading(
-            self.arm
-                .read_joints()
-                .map_err(hw("reading the joints before the approach".to_string()))?,
-            "before the approach",
-        )?;
+        let lower = self.kinematics.lower_limits_rad();
+        let mut current = self.read_now("before the approach")?;
         let mut estimate = target.resolve([est[0].model(), est[1].model()])?;
         let standoff = planner.standoff(estimate.frame.as_ref())?;
         // Go to the start of the approach, T̂ + d·s, without sampling.
         let start = planner.start(&estimate.point, &standoff);
         let q_start = self.kinematics.inverse(&start, axis.as_ref(), &current)?;
-        for (m, q) in subdivide(&current, &q_start, planner.max_joint_step_rad)?
+        for (m, q) in planner
+            .moves(&current, &q_start, lower.as_deref())?
             .iter()
             .enumerate()
         {
@@ -415,7 +470,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         for j in 1..=planner.steps {
             let goal = planner.goal(j, &estimate.point, &standoff);
             let q_goal = self.kinematics.inverse(&goal, axis.as_ref(), &current)?;
-            let moves = subdivide(&current, &q_goal, planner.max_joint_step_rad)?;
+            let moves = planner.moves(&current, &q_goal, lower.as_deref())?;
             for (m, q) in moves.iter().enumerate() {
                 current = self.move_to(q, &format!("on approach step {j} (move {m})"))?;
             }
@@ -461,7 +516,8 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         let q_final = self
             .kinematics
             .inverse(&estimate.point, axis.as_ref(), &current)?;
-        for (m, q) in subdivide(&current, &q_final, planner.max_joint_step_rad)?
+        for (m, q) in planner
+            .moves(&current, &q_final, lower.as_deref())?
             .iter()
             .enumerate()
         {

@@ -36,6 +36,9 @@ struct World {
     observations: usize,
     /// Gaussian pixel noise of the tracker (px) and its generator.
     noise_px: f64,
+    /// When set, the fiducial is a square tag of this side (m) facing −x: the tracker reports
+    /// its projected corners and, as a detector does, their diagonals' intersection.
+    tag_side_m: Option<f64>,
     rng: ChaCha8Rng,
 }
 
@@ -114,6 +117,20 @@ impl FiducialTracker for MockTracker {
         } else {
             Vector2::zeros()
         };
+        if let Some(side) = w.tag_side_m {
+            let (sy, sz) = (Vector3::y() * side / 2.0, Vector3::z() * side / 2.0);
+            let c: Vec<Vector2<f64>> = [-sy - sz, sy - sz, sy + sz, -sy + sz]
+                .iter()
+                .map(|o| self.1[cam].project(&(p + o)).unwrap())
+                .collect();
+            let corners = [c[0], c[1], c[2], c[3]];
+            return Ok(Some(Detection {
+                id: Some(0),
+                center: diagonals_cross(&corners),
+                corners: Some(corners),
+                margin: 50.0,
+            }));
+        }
         Ok(self.1[cam]
             .project(&p)
             .ok()
@@ -125,6 +142,14 @@ impl FiducialTracker for MockTracker {
                 margin: 50.0,
             }))
     }
+}
+
+/// Where the diagonals 0–2 and 1–3 of a quadrilateral cross (px).
+fn diagonals_cross(c: &[Vector2<f64>; 4]) -> Vector2<f64> {
+    let (d, e) = (c[2] - c[0], c[3] - c[1]);
+    let m = nalgebra::Matrix2::new(d.x, -e.x, d.y, -e.y);
+    let st = m.try_inverse().unwrap() * (c[1] - c[0]);
+    c[0] + d * st.x
 }
 
 /// Nominal gantry kinematics: the tool is at q.
@@ -171,6 +196,7 @@ fn world() -> Rc<RefCell<World>> {
         left_ambiguous: Vec::new(),
         observations: 0,
         noise_px: 0.0,
+        tag_side_m: None,
         rng: ChaCha8Rng::seed_from_u64(5),
     }))
 }
@@ -495,4 +521,29 @@ fn a_nan_joint_reading_is_refused_naming_the_joint_and_the_move() {
     }
     // The two good observations are kept; nothing was sampled at the bad reading.
     assert_eq!(hips.preplan().len(), 2);
+}
+
+#[test]
+fn a_tags_pixel_comes_from_its_corners_through_the_nominal_distortion() {
+    let w = world();
+    w.borrow_mut().tag_side_m = Some(0.06);
+    let mut l = make_loop(&w);
+    let q = vec![0.42, -0.12, 0.12];
+    w.borrow_mut().joints = q.clone();
+    let obs = l.observe(q.clone(), "at a test pose").unwrap();
+    let p = true_tool(&q);
+    for (k, model) in [left_truth(), right_truth()].iter().enumerate() {
+        let want = model.project(&p).unwrap();
+        let got = obs.pixels[k].unwrap();
+        assert!((got - want).norm() < 1e-6, "camera {k}: {got} vs {want}");
+    }
+    // The detector's own centre is pixels away at this close range; `Detector` keeps it.
+    l.settings.tag_centre = crate::hips_loop::TagCentre::Detector;
+    let raw = l.observe(q.clone(), "at a test pose").unwrap();
+    let want = left_truth().project(&p).unwrap();
+    let off = (raw.pixels[0].unwrap() - want).norm();
+    assert!(
+        off > 0.3,
+        "the diagonal intersection should miss the centre: {off} px"
+    );
 }

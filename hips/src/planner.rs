@@ -27,6 +27,12 @@ pub trait Kinematics {
         tool_axis: Option<&Vector3<f64>>,
         seed: &[f64],
     ) -> Result<Vec<f64>>;
+
+    /// Lowest commandable angle of each joint (rad), if known: the backlash take-up waypoint
+    /// never goes below it. `None` (the default): no limits known.
+    fn lower_limits_rad(&self) -> Option<Vec<f64>> {
+        None
+    }
 }
 
 /// Where the approach comes from.
@@ -56,6 +62,12 @@ pub struct PlannerSettings {
     pub stop_residual_px: Option<f64>,
     /// … and the target estimate moved less than this since the previous step (m).
     pub stop_target_change_m: Option<f64>,
+    /// Backlash take-up (rad, 0 = off): every move that ends at a sample or at the target
+    /// ends with a stroke of at least this much in the increasing direction of every joint,
+    /// so each joint's gears are always engaged on the same side when the arm stops (see
+    /// [`take_up_waypoint`]). Set it above the largest joint backlash (`hips backlash`).
+    #[serde(default)]
+    pub backlash_takeup_rad: f64,
 }
 
 impl Default for PlannerSettings {
@@ -69,6 +81,7 @@ impl Default for PlannerSettings {
             max_joint_step_rad: 0.2,
             stop_residual_px: None,
             stop_target_change_m: None,
+            backlash_takeup_rad: 0.0,
         }
     }
 }
@@ -111,6 +124,12 @@ impl PlannerSettings {
         if let Some(v) = self.stop_target_change_m {
             positive("stop_target_change_m", v)?;
         }
+        if !self.backlash_takeup_rad.is_finite() || self.backlash_takeup_rad < 0.0 {
+            return Err(HipsError::InvalidSetting {
+                what: "backlash_takeup_rad".into(),
+                reason: format!("{} must be finite and ≥ 0", self.backlash_takeup_rad),
+            });
+        }
         if let ApproachDirection::Standoff(d) = self.direction {
             if !(d.iter().all(|x| x.is_finite()) && d.norm() > 0.0) {
                 return Err(HipsError::InvalidSetting {
@@ -146,6 +165,29 @@ impl PlannerSettings {
     /// The start of the approach (step 0): T̂ + d·s.
     pub fn start(&self, target: &Vector3<f64>, standoff: &Vector3<f64>) -> Vector3<f64> {
         self.goal(0, target, standoff)
+    }
+
+    /// The joint moves from `from` to `to` (rad): subdivided by the joint-step limit, with the
+    /// backlash take-up waypoint ([`take_up_waypoint`], above `lower_limits_rad` when given)
+    /// before the last one when `backlash_takeup_rad` is set. Excludes `from`, ends with `to`.
+    pub fn moves(
+        &self,
+        from: &[f64],
+        to: &[f64],
+        lower_limits_rad: Option<&[f64]>,
+    ) -> Result<Vec<Vec<f64>>> {
+        let mut w = subdivide(from, to, self.max_joint_step_rad)?;
+        let before_last = match w.len() {
+            0 | 1 => from.to_vec(),
+            n => w[n - 2].clone(),
+        };
+        if let Some(t) =
+            take_up_waypoint(&before_last, to, self.backlash_takeup_rad, lower_limits_rad)
+        {
+            let last = w.len().saturating_sub(1);
+            w.insert(last, t);
+        }
+        Ok(w)
     }
 
     /// The stop rule after a step: both thresholds set and met.
@@ -196,6 +238,44 @@ pub fn subdivide(from: &[f64], to: &[f64], max_step_rad: f64) -> Result<Vec<Vec<
         .collect())
 }
 
+/// The backlash take-up waypoint of a move from `from` to `to` (rad): `to` with every joint
+/// whose last stroke `to − from` would be shorter than `takeup_rad` set back to
+/// `to − takeup_rad` (but not below its `lower_limits_rad`, when given); `None` when no joint
+/// needs it (or `takeup_rad` is 0).
+///
+/// Moving through the waypoint makes every joint arrive at `to` in the increasing direction
+/// after at least `takeup_rad` of travel. With `takeup_rad` above the joint's backlash its
+/// gears then rest engaged on the same side at every stop, so the link sits at the same
+/// offset from the encoder reading each time, an offset the camera models (and the bundle's
+/// joint offsets) absorb instead of a ± dead band that depends on the move before. A joint
+/// whose goal is within `takeup_rad` of its lower limit gets the travel that is left.
+pub fn take_up_waypoint(
+    from: &[f64],
+    to: &[f64],
+    takeup_rad: f64,
+    lower_limits_rad: Option<&[f64]>,
+) -> Option<Vec<f64>> {
+    if takeup_rad <= 0.0 {
+        return None;
+    }
+    let w: Vec<f64> = from
+        .iter()
+        .zip(to)
+        .enumerate()
+        .map(|(j, (a, b))| {
+            if b - a < takeup_rad {
+                let lo = lower_limits_rad
+                    .and_then(|l| l.get(j).copied())
+                    .unwrap_or(f64::NEG_INFINITY);
+                (b - takeup_rad).max(lo).min(*b)
+            } else {
+                *b
+            }
+        })
+        .collect();
+    (w.iter().zip(to).any(|(a, b)| a != b)).then_some(w)
+}
+
 /// IK for a Cartesian goal seeded at `current`, as joint waypoints within the joint-step limit.
 pub fn plan_move<K: Kinematics>(
     kin: &K,
@@ -241,6 +321,51 @@ mod tests {
         }
         assert_eq!(subdivide(&[0.0], &[0.1], 0.25).unwrap().len(), 1);
         assert!(subdivide(&[0.0], &[0.1, 0.0], 0.25).is_err());
+    }
+
+    #[test]
+    fn take_up_makes_every_joint_arrive_increasing() {
+        let t = 0.01;
+        // Joint 0 goes up far enough, joint 1 goes down, joint 2 up by less than t, joint 3
+        // does not move.
+        let from = [0.0, 0.5, 0.2, -0.3];
+        let to = [0.1, 0.4, 0.205, -0.3];
+        let w = take_up_waypoint(&from, &to, t, None).unwrap();
+        assert_eq!(w[0], 0.1);
+        assert!((w[1] - 0.39).abs() < 1e-15 && (w[2] - 0.195).abs() < 1e-15);
+        assert!((w[3] + 0.31).abs() < 1e-15);
+        for (a, b) in w.iter().zip(&to) {
+            assert!(b - a == 0.0 || b - a >= t - 1e-15);
+        }
+        assert_eq!(take_up_waypoint(&[0.0, 0.0], &[0.5, 0.02], t, None), None);
+        assert_eq!(take_up_waypoint(&from, &to, 0.0, None), None);
+        // A lower limit leaves what travel there is, and none at the limit itself.
+        let lo = [-1.0, 0.395, 0.205, -1.0];
+        let w = take_up_waypoint(&from, &to, t, Some(&lo)).unwrap();
+        assert!((w[1] - 0.395).abs() < 1e-15 && w[2] == 0.205);
+        let at_limit = take_up_waypoint(&[0.3], &[0.2], t, Some(&[0.2]));
+        assert_eq!(at_limit, None);
+    }
+
+    #[test]
+    fn moves_put_the_take_up_before_the_last_move() {
+        let mut s = PlannerSettings {
+            max_joint_step_rad: 0.25,
+            ..PlannerSettings::default()
+        };
+        let (from, to) = ([0.0, 0.0], [-0.6, 0.1]);
+        assert_eq!(
+            s.moves(&from, &to, None).unwrap(),
+            subdivide(&from, &to, 0.25).unwrap()
+        );
+        s.backlash_takeup_rad = 0.02;
+        let m = s.moves(&from, &to, None).unwrap();
+        assert_eq!(m.len(), 4);
+        assert_eq!(m[3], to.to_vec());
+        // The waypoint: joint 0 under the goal, joint 1 (0.1/3 per step > 0.02) on its way.
+        assert!((m[2][0] + 0.62).abs() < 1e-12 && (m[2][1] - 0.1).abs() < 1e-12);
+        s.backlash_takeup_rad = -1.0;
+        assert!(s.validate().is_err());
     }
 
     #[test]

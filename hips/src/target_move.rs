@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{HipsError, Result};
 use crate::hardware::{Arm, FiducialTracker, StereoCamera};
 use crate::hips_loop::{HipsLoop, StepLog};
-use crate::planner::{subdivide, Kinematics};
+use crate::planner::Kinematics;
 use crate::target::{Target, TargetEstimate};
 use crate::uncertainty::{predict_target_uncertainty, TargetUncertainty};
 
@@ -124,7 +124,8 @@ where
     let goal = hips
         .kinematics
         .inverse(&estimate.point, axis.as_ref(), &start)?;
-    let moves = subdivide(&start, &goal, planner.max_joint_step_rad)?.len();
+    let lower = hips.kinematics.lower_limits_rad();
+    let moves = planner.moves(&start, &goal, lower.as_deref())?.len();
     let (approach_start, steps) = match mode {
         MoveMode::Static => (None, 0),
         MoveMode::OnLine => {
@@ -173,10 +174,11 @@ where
     let (final_joints, moves, steps, stopped_early, samples, estimate, step_log, predicted) =
         match plan.mode {
             MoveMode::Static => {
-                let waypoints = subdivide(
+                let lower = hips.kinematics.lower_limits_rad();
+                let waypoints = hips.settings.planner.moves(
                     &plan.start_joints_rad,
                     &plan.goal_joints_rad,
-                    hips.settings.planner.max_joint_step_rad,
+                    lower.as_deref(),
                 )?;
                 let mut current = plan.start_joints_rad.clone();
                 for (m, q) in waypoints.iter().enumerate() {

@@ -36,7 +36,7 @@ use hips::camera::{CameraModel, FitSet, ModelFile};
 use hips::chain_kinematics::ChainKinematics;
 use hips::estimate::{FitOptions, TransitionWeights, WeightPolicy};
 use hips::hardware::{Arm, Detection, FiducialTracker, StereoCamera, StereoFrame};
-use hips::hips_loop::{HipsLoop, LoopSettings};
+use hips::hips_loop::{HipsLoop, LoopSettings, TagCentre};
 use hips::kinematics::{Chain, IkOptions};
 use hips::planner::{ApproachDirection, PlannerSettings};
 use image::GrayImage;
@@ -357,6 +357,7 @@ pub fn loop_settings(rig: &Rig, kinematics: &ChainKinematics) -> Result<LoopSett
         approach_distance_m: h.approach_distance_mm / 1000.0,
         direction: ApproachDirection::Standoff(-kinematics.chain.down().into_inner()),
         max_joint_step_rad: h.max_joint_step_deg.to_radians(),
+        backlash_takeup_rad: h.backlash_takeup_deg.to_radians(),
         ..PlannerSettings::default()
     };
     planner.validate().context("[hips] approach settings")?;
@@ -366,6 +367,10 @@ pub fn loop_settings(rig: &Rig, kinematics: &ChainKinematics) -> Result<LoopSett
         policy: weight_policy(&h.weight_policy)?,
         planner,
         tool_axis: None,
+        tag_centre: match h.tag_centre.as_str() {
+            "detector" => TagCentre::Detector,
+            _ => TagCentre::UndistortedCorners,
+        },
     })
 }
 

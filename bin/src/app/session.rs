@@ -4,15 +4,15 @@
 //! each placement scored against the simulator's truth).
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
 use hips::camera::CameraModel;
 use hips::dataset::{DatasetWriter, Phase, SampleRecord};
 use hips::hardware::Arm;
-use hips::hips_loop::{EventKind, Observer};
-use hips::planner::{subdivide, Kinematics};
+use hips::hips_loop::{EventKind, ObservationEvent, Observer};
+use hips::planner::Kinematics;
 use hips::target::{triangulate_pixel, Target};
 use indicatif::ProgressBar;
 use nalgebra::{Vector2, Vector3};
@@ -113,6 +113,34 @@ pub struct SessionResult {
     pub static_models: [CameraModel; 2],
     /// On-Line HIPS models at the end of the approach (left, right).
     pub online_models: [CameraModel; 2],
+    /// RMS length of (fiducial pixel − truth projection of the truth fiducial) over the
+    /// preplan and transition samples, left and right (px): how well the tracker found the
+    /// fiducial, which only a simulated rig can tell. NaN without samples.
+    pub fiducial_error_rms_px: [f64; 2],
+}
+
+/// Wraps `inner` so that every sample's pixel is also scored against the truth projection of
+/// the truth fiducial; the squared errors go to `sq_errors` (px², per camera).
+fn scoring_observer(
+    truth: MockTruth,
+    sq_errors: Arc<Mutex<[Vec<f64>; 2]>>,
+    mut inner: Observer,
+) -> Observer {
+    Box::new(move |event: &ObservationEvent<'_>| {
+        if let Ok(p) = truth.fiducial_position() {
+            let mut e = sq_errors
+                .lock()
+                .unwrap_or_else(|poisoned| poisoned.into_inner());
+            for k in 0..2 {
+                if let (Some(q), Ok(t)) =
+                    (event.observation.pixels[k], truth.cameras[k].project(&p))
+                {
+                    e[k].push((q - t).norm_squared());
+                }
+            }
+        }
+        inner(event)
+    })
 }
 
 /// Triangulate `cue` with `models`, solve the nominal IK, move there (subdivided); the truth
@@ -129,7 +157,8 @@ fn place(
     let axis = l.settings.tool_axis;
     let q = l.kinematics.inverse(&t, axis.as_ref(), &current)?;
     let timeout = l.settings.move_timeout;
-    for step in subdivide(&current, &q, l.settings.planner.max_joint_step_rad)? {
+    let lower = l.kinematics.lower_limits_rad();
+    for step in l.settings.planner.moves(&current, &q, lower.as_deref())? {
         l.arm.move_to(&step, timeout)?;
     }
     Ok((truth.tool_position()? - target).norm() * 1000.0)
@@ -154,7 +183,8 @@ pub fn run_demo(
     let flight_standard_error_mm =
         place(l, truth, &nominal, cue, target).context("flight standard placement")?;
 
-    l.set_observer(observer);
+    let sq_errors = Arc::new(Mutex::new([Vec::new(), Vec::new()]));
+    l.set_observer(scoring_observer(truth.clone(), sq_errors.clone(), observer));
     let preplan = l.run_preplan(poses).context("the preplan")?;
     let fits = l.static_fit().context("the Static fit")?;
     let static_models = [fits[0].model.clone(), fits[1].model.clone()];
@@ -178,7 +208,15 @@ pub fn run_demo(
             .find_map(|s| s.rms_px[k])
             .unwrap_or(fits[k].rms_px)
     };
+    let rms = |v: &[f64]| (v.iter().sum::<f64>() / v.len() as f64).sqrt();
+    let fiducial_error_rms_px = {
+        let e = sq_errors
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        [rms(&e[0]), rms(&e[1])]
+    };
     Ok(SessionResult {
+        fiducial_error_rms_px,
         final_error_mm,
         flight_standard_error_mm,
         static_error_mm,

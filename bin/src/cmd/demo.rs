@@ -80,6 +80,7 @@ fn summary(
         "preplan_samples": r.preplan_samples,
         "transition_samples": r.transition_samples,
         "predicted_sigma_mm": r.predicted_sigma_mm,
+        "fiducial_error_rms_px": r.fiducial_error_rms_px,
     })
 }
 
@@ -227,6 +228,10 @@ pub fn run(args: Args) -> Result<()> {
     println!(
         "  on-line: {} transition samples; RMS {:.3} / {:.3} px",
         result.transition_samples, result.online_rms_px[0], result.online_rms_px[1]
+    );
+    println!(
+        "  fiducial found {:.3} / {:.3} px RMS from its truth projection (known to the mock only)",
+        result.fiducial_error_rms_px[0], result.fiducial_error_rms_px[1]
     );
     println!(
         "  terminal error: flight standard {:.2} mm, static {:.2} mm, on-line {:.2} mm",

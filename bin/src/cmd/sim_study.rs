@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::{Args as ClapArgs, ValueEnum};
+use hips::hips_loop::TagCentre;
 use mock_hw::study::{
     run_study, Method, PreplanFamily, RunOptions, StudyArm, StudyReport, StudySetup, Variant,
 };
@@ -81,6 +82,34 @@ pub struct Args {
     /// Only these grid indices (0–59, comma separated), e.g. for a quick look.
     #[arg(long, value_delimiter = ',')]
     pub targets: Option<Vec<usize>>,
+    /// Backlash take-up of every move (degrees, 0 = off, the protocol): each joint arrives
+    /// from below after at least this much travel, so its gears rest on the same side at every
+    /// stop. Matters only where there is backlash (the realistic variant's 0.25°).
+    #[arg(long, default_value_t = 0.0)]
+    pub backlash_takeup_deg: f64,
+    /// Realistic variant: where a tag's pixel comes from: its corners through the nominal
+    /// models' distortion (`model`, what the HIPS loop does on a rig) or the AprilTag
+    /// library's centre (`detector`).
+    #[arg(long, value_enum, default_value_t = TagCentreArg::Model)]
+    pub tag_centre: TagCentreArg,
+}
+
+/// `--tag-centre`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TagCentreArg {
+    /// From the four corners, corrected for the nominal models' distortion.
+    Model,
+    /// The detector's centre (the diagonals' intersection in the distorted image).
+    Detector,
+}
+
+impl From<TagCentreArg> for TagCentre {
+    fn from(a: TagCentreArg) -> Self {
+        match a {
+            TagCentreArg::Model => TagCentre::UndistortedCorners,
+            TagCentreArg::Detector => TagCentre::Detector,
+        }
+    }
 }
 
 fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
@@ -104,6 +133,13 @@ fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
         );
     }
     setup.sigma_px = args.sigma_px;
+    if !(args.backlash_takeup_deg.is_finite() && (0.0..=10.0).contains(&args.backlash_takeup_deg)) {
+        anyhow::bail!(
+            "--backlash-takeup-deg {}: give 0 (off) … 10 degrees",
+            args.backlash_takeup_deg
+        );
+    }
+    setup.backlash_takeup_rad = args.backlash_takeup_deg.to_radians();
     let mut methods = if args.paper_only {
         Method::paper_methods()
     } else {
@@ -131,12 +167,22 @@ fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
             run_study(&setup, seed, &mut arm, &mut oracle, &options)?
         }
         Variant::Realistic => {
-            let (mut arm, mut sensor) = realistic::realistic_rig(&setup, seed)?;
+            let (mut arm, mut sensor) =
+                realistic::realistic_rig(&setup, seed, args.tag_centre.into())?;
             let r = run_study(&setup, seed, &mut arm, &mut sensor, &options)?;
             eprintln!(
                 "realistic: {} stereo captures, tag missed in {}",
                 sensor.captures, sensor.misses
             );
+            for (k, name) in ["left", "right"].iter().enumerate() {
+                if let Some(e) = realistic::DetectionErrorStats::of(&sensor.centre_errors_px[k]) {
+                    eprintln!(
+                        "realistic: {name} tag centre − truth projection over {} detections: \
+                         mean ({:+.3}, {:+.3}) px, σ ({:.3}, {:.3}) px, max {:.3} px",
+                        e.count, e.mean_px.x, e.mean_px.y, e.sigma_px.x, e.sigma_px.y, e.max_px
+                    );
+                }
+            }
             r
         }
     };
@@ -146,6 +192,12 @@ fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
 /// Run the command.
 pub fn run(args: Args) -> Result<()> {
     let mut reports = Vec::new();
+    if args.backlash_takeup_deg > 0.0 {
+        println!(
+            "every move takes up backlash: each joint arrives from below after ≥ {}°",
+            args.backlash_takeup_deg
+        );
+    }
     for k in 0..args.seeds.max(1) {
         let seed = args.seed + k;
         let r = run_seed(&args, seed).with_context(|| format!("seed {seed}"))?;
@@ -157,7 +209,13 @@ pub fn run(args: Args) -> Result<()> {
         print!("{}", report::summary_table(&reports));
     }
     if let Some(path) = &args.json {
-        let doc = report::document(&reports);
+        let mut doc = report::document(&reports);
+        if let Some(o) = doc.as_object_mut() {
+            o.insert(
+                "backlash_takeup_deg".into(),
+                serde_json::json!(args.backlash_takeup_deg),
+            );
+        }
         let text = serde_json::to_string_pretty(&doc)?;
         std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
     }

@@ -260,6 +260,13 @@ pub struct HipsSection {
     pub pixel_sigma_px: f64,
     /// Largest joint step of one move of the approach (deg).
     pub max_joint_step_deg: f64,
+    /// Backlash take-up (deg, 0 = off): every move that ends at a sample or the target ends
+    /// with at least this much travel in each joint's increasing direction, so the gears rest
+    /// on the same side at every stop. Set it above the backlash `hips backlash` measured.
+    pub backlash_takeup_deg: f64,
+    /// Where a tag's pixel comes from: `model` (recomputed from its corners through the
+    /// cameras' model distortion) or `detector` (the AprilTag library's centre).
+    pub tag_centre: String,
 }
 
 impl Default for HipsSection {
@@ -272,6 +279,8 @@ impl Default for HipsSection {
             fit: "all".into(),
             pixel_sigma_px: 0.5,
             max_joint_step_deg: 10.0,
+            backlash_takeup_deg: 0.0,
+            tag_centre: "model".into(),
         }
     }
 }

@@ -223,6 +223,8 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
     c.one_of("hips.fit", &h.fit, &["all", "extrinsics", "linear"])?;
     c.range("hips.pixel_sigma_px", h.pixel_sigma_px, 0.001, 100.0)?;
     c.range("hips.max_joint_step_deg", h.max_joint_step_deg, 0.01, 180.0)?;
+    c.range("hips.backlash_takeup_deg", h.backlash_takeup_deg, 0.0, 10.0)?;
+    c.one_of("hips.tag_centre", &h.tag_centre, &["model", "detector"])?;
 
     let s = &rig.safety;
     for k in 0..3 {

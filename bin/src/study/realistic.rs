@@ -10,7 +10,9 @@
 //! cues are the noise-free truth projections of the protocol.
 
 use hips::camera::CameraModel;
-use hips::hardware::{FiducialTracker, StereoCamera};
+use hips::hardware::{Detection, FiducialTracker, StereoCamera};
+use hips::hips_loop::TagCentre;
+use mock_hw::render::RayModel;
 use mock_hw::render::{
     Background, Exposure, FiducialPattern, RenderSettings, Renderer, Scene, TagPattern,
 };
@@ -18,7 +20,7 @@ use mock_hw::study::{
     FiducialSensor, PaperArm, StereoPx, StudyArm, StudySetup, REALISTIC_TAG_SIZE_M,
 };
 use mock_hw::{MockError, SceneFn, SimArm, SimClock, SimStereo};
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 use vision::apriltag::{AprilTagConfig, AprilTagTracker};
 
 /// Depth of the floor below the arm's base (m, +z down): out of the paper arm's reach.
@@ -32,12 +34,71 @@ pub struct ImageSensor {
     pub captures: usize,
     /// Captures where the tag was not found in both images.
     pub misses: usize,
+    /// The truth cameras, to score the detections against the truth projection.
+    truth_cameras: [CameraModel; 2],
+    /// The nominal models, for [`TagCentre::UndistortedCorners`].
+    nominal_cameras: [CameraModel; 2],
+    /// Where a tag's pixel comes from.
+    tag_centre: TagCentre,
+    /// Detected minus truth-projected tag centre (px) of every detection, per camera.
+    pub centre_errors_px: [Vec<Vector2<f64>>; 2],
+}
+
+/// Mean and RMS length of detection errors (px).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DetectionErrorStats {
+    /// Detections scored.
+    pub count: usize,
+    /// Mean error (px): the detector's bias.
+    pub mean_px: Vector2<f64>,
+    /// Standard deviation of u and of v about the mean (px).
+    pub sigma_px: Vector2<f64>,
+    /// Largest error length (px).
+    pub max_px: f64,
+}
+
+impl DetectionErrorStats {
+    /// Statistics of `errors` (`None` when empty).
+    pub fn of(errors: &[Vector2<f64>]) -> Option<Self> {
+        if errors.is_empty() {
+            return None;
+        }
+        let n = errors.len() as f64;
+        let mean = errors.iter().sum::<Vector2<f64>>() / n;
+        let var = errors
+            .iter()
+            .map(|e| (e - mean).component_mul(&(e - mean)))
+            .sum::<Vector2<f64>>()
+            / n;
+        Some(Self {
+            count: errors.len(),
+            mean_px: mean,
+            sigma_px: var.map(f64::sqrt),
+            max_px: errors.iter().map(|e| e.norm()).fold(0.0, f64::max),
+        })
+    }
+}
+
+impl ImageSensor {
+    /// Detection `d` of camera `k` with its centre taken by `self.tag_centre`.
+    fn centre(&self, k: usize, d: Option<Detection>) -> Option<Detection> {
+        let mut d = d?;
+        if self.tag_centre == TagCentre::UndistortedCorners {
+            if let Some(q) = d
+                .corners
+                .and_then(|c| self.nominal_cameras[k].square_centre_px(&c).ok())
+            {
+                d.center = q;
+            }
+        }
+        Some(d)
+    }
 }
 
 impl FiducialSensor for ImageSensor {
     fn observe(
         &mut self,
-        _truth_fiducial_m: &Vector3<f64>,
+        truth_fiducial_m: &Vector3<f64>,
         predicted_px: Option<StereoPx>,
     ) -> Result<Option<StereoPx>, MockError> {
         let frames = self.cameras.capture()?;
@@ -51,6 +112,12 @@ impl FiducialSensor for ImageSensor {
             .tracker
             .find(&frames.right.image, predicted_px.map(|p| p[1]))
             .map_err(sensor_err)?;
+        let (l, r) = (self.centre(0, l), self.centre(1, r));
+        for (k, d) in [&l, &r].into_iter().enumerate() {
+            if let (Some(d), Some(truth)) = (d, self.truth_cameras[k].pixel(truth_fiducial_m)) {
+                self.centre_errors_px[k].push(d.center - truth);
+            }
+        }
         match (l, r) {
             (Some(l), Some(r)) => Ok(Some([l.center, r.center])),
             _ => {
@@ -84,7 +151,13 @@ fn scene_of(truth: PaperArm, tag_size_m: f64) -> Result<SceneFn, MockError> {
 }
 
 /// The realistic rig: the simulated arm of `setup` and the image sensor following it.
-pub fn realistic_rig(setup: &StudySetup, seed: u64) -> Result<(StudyArm, ImageSensor), MockError> {
+/// `tag_centre` says where a tag's pixel comes from (the detector's centre, or its corners
+/// through the nominal models' distortion, as `hips::hips_loop` does on a rig).
+pub fn realistic_rig(
+    setup: &StudySetup,
+    seed: u64,
+    tag_centre: TagCentre,
+) -> Result<(StudyArm, ImageSensor), MockError> {
     let clock = SimClock::new();
     let arm = SimArm::new(setup.truth_arm.clone(), setup.arm.clone(), clock.clone())?;
     let settings = RenderSettings::default();
@@ -115,6 +188,10 @@ pub fn realistic_rig(setup: &StudySetup, seed: u64) -> Result<(StudyArm, ImageSe
             tracker,
             captures: 0,
             misses: 0,
+            truth_cameras: setup.truth_cameras.clone(),
+            nominal_cameras: setup.nominal_cameras.clone(),
+            tag_centre,
+            centre_errors_px: [Vec::new(), Vec::new()],
         },
     ))
 }

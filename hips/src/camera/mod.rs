@@ -29,6 +29,7 @@ pub mod params;
 pub mod pinhole;
 mod project;
 mod radial;
+mod square_centre;
 pub mod unproject;
 
 pub use internal::Internal;

@@ -3,14 +3,13 @@
 
 use hips::camera::CameraModel;
 use hips::estimate::{bundle_fit, FitOptions, OnlineEstimator, Sample, WeightPolicy};
-use hips::hardware::Arm;
 use hips::hips_loop::Observation;
 use hips::target::triangulate_pixel;
 use nalgebra::Vector3;
 
 use super::nominal::NominalArm;
 use super::run::{
-    sample_at, study_ik, FiducialSensor, Sampled, StereoPx, StudyArm, StudyBundle, MOVE_TIMEOUT,
+    move_arm, sample_at, study_ik, FiducialSensor, Sampled, StereoPx, StudyArm, StudyBundle,
 };
 use super::setup::StudySetup;
 use crate::error::MockError;
@@ -59,7 +58,7 @@ impl MethodContext<'_> {
     ) -> Result<Vector3<f64>, MockError> {
         let t = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
         let q = study_ik(self.setup, kinematics, &t)?;
-        arm.move_to(&q, MOVE_TIMEOUT)?;
+        move_arm(self.setup, arm, &q)?;
         Ok(t)
     }
 
@@ -85,7 +84,7 @@ impl MethodContext<'_> {
         let offset = setup.approach_offset();
         let t0 = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
         let q0 = study_ik(setup, &kin, &(t0 + offset))?;
-        arm.move_to(&q0, MOVE_TIMEOUT)?;
+        move_arm(setup, arm, &q0)?;
         let m = setup.transition_steps;
         let mut residuals = [Vec::with_capacity(m), Vec::with_capacity(m)];
         let mut missed = 0;
@@ -93,7 +92,7 @@ impl MethodContext<'_> {
             let t = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
             let goal = t + offset * (1.0 - j as f64 / m as f64);
             let q = study_ik(setup, &kin, &goal)?;
-            let s = sample_at(&kin, arm, &mut SensorRef(sensor), &models, &q)?;
+            let s = sample_at(setup, &kin, arm, &mut SensorRef(sensor), &models, &q)?;
             let Some(px) = s.seen else {
                 missed += 1;
                 continue;
@@ -155,7 +154,7 @@ impl MethodContext<'_> {
             self.cue_px,
         )?;
         let q0 = study_ik(setup, &setup.nominal_arm, &(t0 + offset))?;
-        arm.move_to(&q0, MOVE_TIMEOUT)?;
+        move_arm(setup, arm, &q0)?;
         let m = setup.transition_steps;
         let mut residuals = [Vec::with_capacity(m), Vec::with_capacity(m)];
         let mut missed = 0;
@@ -165,6 +164,7 @@ impl MethodContext<'_> {
             let goal = t + offset * (1.0 - j as f64 / m as f64);
             let q = study_ik(setup, &setup.nominal_arm, &goal)?;
             let Sampled { point: p, seen, .. } = sample_at(
+                setup,
                 &setup.nominal_arm,
                 arm,
                 &mut SensorRef(sensor),

@@ -25,6 +25,7 @@ use crate::error::MockError;
 use crate::oracle::{inside_image, OracleStereo};
 use crate::render::RayModel;
 use crate::sim_arm::SimArm;
+use hips::planner::take_up_waypoint;
 use hips::preplan::{generate_preplan, PreplanOptions};
 
 /// Stereo pixels (left, right) of one point.
@@ -282,16 +283,34 @@ pub(super) struct Sampled {
     pub(super) seen: Option<StereoPx>,
 }
 
+/// Move the arm to `q_goal` (rad) and return the joints read back; with the set-up's backlash
+/// take-up, first through [`take_up_waypoint`] from the joints read now.
+pub(super) fn move_arm(
+    setup: &StudySetup,
+    arm: &mut StudyArm,
+    q_goal: &[f64],
+) -> Result<Vec<f64>, MockError> {
+    if setup.backlash_takeup_rad > 0.0 {
+        let now = arm.read_joints()?;
+        let lower: Vec<f64> = setup.arm.limits_rad.iter().map(|l| l.0).collect();
+        if let Some(w) = take_up_waypoint(&now, q_goal, setup.backlash_takeup_rad, Some(&lower)) {
+            arm.move_to(&w, MOVE_TIMEOUT)?;
+        }
+    }
+    arm.move_to(q_goal, MOVE_TIMEOUT)
+}
+
 /// One observation: move, read the joints, observe; the prediction handed to the sensor uses
 /// `kinematics` (the nominal arm, or a corrected one) and `models`.
 pub(super) fn sample_at<S: FiducialSensor>(
+    setup: &StudySetup,
     kinematics: &NominalArm,
     arm: &mut StudyArm,
     sensor: &mut S,
     models: &[CameraModel; 2],
     q_goal: &[f64],
 ) -> Result<Sampled, MockError> {
-    let reading = arm.move_to(q_goal, MOVE_TIMEOUT)?;
+    let reading = move_arm(setup, arm, q_goal)?;
     let point = kinematics.fk(&reading)?;
     let truth_p = arm.truth_fiducial_position()?;
     let predicted = project_pair(models, &point, -1e9);
@@ -341,7 +360,14 @@ pub fn run_study<S: FiducialSensor>(
     let mut samples: [Vec<Sample>; 2] = [Vec::new(), Vec::new()];
     let mut observations = Vec::new();
     for q in &preplan {
-        let s = sample_at(&setup.nominal_arm, arm, sensor, &setup.nominal_cameras, q)?;
+        let s = sample_at(
+            setup,
+            &setup.nominal_arm,
+            arm,
+            sensor,
+            &setup.nominal_cameras,
+            q,
+        )?;
         if let Some(px) = s.seen {
             for k in 0..2 {
                 samples[k].push(Sample::new(s.point, px[k]));

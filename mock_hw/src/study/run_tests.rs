@@ -1,5 +1,6 @@
 use super::*;
-use crate::study::setup::Variant;
+use crate::study::setup::{Variant, REALISTIC_BACKLASH_RAD};
+use crate::SimClock;
 
 fn run(variant: Variant, grid: Vec<usize>, methods: Vec<Method>) -> StudyReport {
     let setup = StudySetup::new(variant, 3).unwrap();
@@ -74,6 +75,7 @@ fn online_bundle_estimates_link_corrections_and_places_the_tool() {
     let mut samples: [Vec<Sample>; 2] = [Vec::new(), Vec::new()];
     for q in &preplan {
         let s = sample_at(
+            &setup,
             &setup.nominal_arm,
             &mut arm,
             &mut oracle,
@@ -134,5 +136,31 @@ fn working_branch_preplan_is_elbow_up_within_the_pitch_window() {
             (-1e-9..=std::f64::consts::FRAC_PI_2 + 1e-9).contains(&a4),
             "{q:?}"
         );
+    }
+}
+
+#[test]
+fn backlash_take_up_makes_a_pose_independent_of_the_way_in() {
+    let mut setup = StudySetup::new(Variant::Realistic, 1).unwrap();
+    let goal = [0.1, -0.2, 1.0, 0.3];
+    let arrive = |setup: &StudySetup, from: [f64; 4]| {
+        let mut arm: StudyArm =
+            SimArm::new(setup.truth_arm.clone(), setup.arm.clone(), SimClock::new()).unwrap();
+        move_arm(setup, &mut arm, &from).unwrap();
+        move_arm(setup, &mut arm, &goal).unwrap();
+        arm.truth_link_angles()
+    };
+    let below = [0.0, -0.3, 0.9, 0.2];
+    let above = [0.2, -0.1, 1.1, 0.4];
+    // Without take-up the 0.25° dead band shows: the link angles differ by the backlash.
+    let (a, b) = (arrive(&setup, below), arrive(&setup, above));
+    let band = REALISTIC_BACKLASH_RAD;
+    for j in 0..4 {
+        assert!(((a[j] - b[j]).abs() - band).abs() < 1e-9, "joint {j}: {} {}", a[j], b[j]);
+    }
+    setup.backlash_takeup_rad = 2.0 * band;
+    let (a, b) = (arrive(&setup, below), arrive(&setup, above));
+    for j in 0..4 {
+        assert!((a[j] - b[j]).abs() < 1e-12, "joint {j}: {} {}", a[j], b[j]);
     }
 }

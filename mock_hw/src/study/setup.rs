@@ -97,6 +97,10 @@ pub struct StudySetup {
     /// point, in the flange's y–z plane). The preplan then wants all four corners inside both
     /// images, not only the centre; `None` for a point fiducial.
     pub plate_size_m: Option<f64>,
+    /// Backlash take-up of every move (rad, 0 = off; `hips::planner::take_up_waypoint`): each
+    /// joint arrives from below after at least this much travel. Not in the protocol; the
+    /// realistic variant can be run with it to show what a rig with backlash gains.
+    pub backlash_takeup_rad: f64,
 }
 
 impl StudySetup {
@@ -140,6 +144,7 @@ impl StudySetup {
             tool_pitch_rad: std::f64::consts::FRAC_PI_4,
             max_view_angle_rad: (variant == Variant::Realistic).then_some(55f64.to_radians()),
             plate_size_m: (variant == Variant::Realistic).then_some(REALISTIC_TAG_SIZE_M),
+            backlash_takeup_rad: 0.0,
         })
     }
 
