@@ -75,4 +75,38 @@ fn bad_options_are_refused_by_name() {
     let out = hips(&["sim-study", "--sigma-px=-1", "--targets", "22"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--sigma-px"));
+    let out = hips(&["sim-study", "--backlash-takeup-deg=-0.5", "--targets", "22"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--backlash-takeup-deg"));
+}
+
+#[test]
+fn backlash_take_up_is_reported_in_the_table_and_the_json() {
+    let dir = std::env::temp_dir().join(format!("hips-takeup-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = dir.join("s.json");
+    let out = hips(&[
+        "sim-study",
+        "--paper-only",
+        "--targets",
+        "22",
+        "--backlash-takeup-deg",
+        "0.5",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        table.contains("takes up backlash") && table.contains("0.5°"),
+        "{table}"
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(doc["backlash_takeup_deg"], 0.5);
+    let _ = std::fs::remove_dir_all(&dir);
 }

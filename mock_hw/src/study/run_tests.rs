@@ -156,7 +156,12 @@ fn backlash_take_up_makes_a_pose_independent_of_the_way_in() {
     let (a, b) = (arrive(&setup, below), arrive(&setup, above));
     let band = REALISTIC_BACKLASH_RAD;
     for j in 0..4 {
-        assert!(((a[j] - b[j]).abs() - band).abs() < 1e-9, "joint {j}: {} {}", a[j], b[j]);
+        assert!(
+            ((a[j] - b[j]).abs() - band).abs() < 1e-9,
+            "joint {j}: {} {}",
+            a[j],
+            b[j]
+        );
     }
     setup.backlash_takeup_rad = 2.0 * band;
     let (a, b) = (arrive(&setup, below), arrive(&setup, above));
