@@ -6,4 +6,5 @@ pub mod mock_hardware;
 pub mod mock_rig;
 pub mod motion;
 pub mod plan;
+pub mod rig_settings;
 pub mod session;

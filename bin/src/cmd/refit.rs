@@ -14,8 +14,8 @@ use serde_json::json;
 
 use super::calibrate::{rig_of_run, DATASET_FILE};
 use crate::app::fit_report::write_fit_report;
-use crate::app::hardware::{fit_set, nominal_kinematics, nominal_models};
 use crate::app::plan::{Plan, PLAN_FILE};
+use crate::app::rig_settings::{fit_set, nominal_kinematics, nominal_models};
 
 /// Refit camera models from a recorded dataset.
 #[derive(Debug, ClapArgs)]

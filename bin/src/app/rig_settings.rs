@@ -1,0 +1,118 @@
+//! What a rig file's `[arm]`, `[cameras]` and `[hips]` sections mean for the core: the nominal
+//! kinematics and camera models, the fit and weight settings, and the HIPS loop's settings.
+//! Lengths in the file are mm and angles degrees; everything returned is SI.
+
+use std::f64::consts::FRAC_PI_4;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use hips::camera::{CameraModel, FitSet, ModelFile};
+use hips::chain_kinematics::ChainKinematics;
+use hips::estimate::{FitOptions, TransitionWeights, WeightPolicy};
+use hips::hips_loop::{LoopSettings, TagCentre};
+use hips::kinematics::{Chain, IkOptions};
+use hips::planner::{ApproachDirection, PlannerSettings};
+use nalgebra::Vector3;
+
+use crate::rig::{LoadedRig, Rig};
+
+/// The transition weight policy named by `[hips] weight_policy`.
+pub fn weight_policy(name: &str) -> Result<WeightPolicy> {
+    let transition = match name {
+        "linear" => TransitionWeights::Linear { scale: 1.0 },
+        "constant" => TransitionWeights::Constant { weight: 1.0 },
+        "exponential" => TransitionWeights::Exponential { growth: 1.2 },
+        other => bail!("hips.weight_policy '{other}': expected linear, constant or exponential"),
+    };
+    Ok(WeightPolicy {
+        preplan: 1.0,
+        transition,
+    })
+}
+
+/// The fit set named by `[hips] fit` (or `--fit`).
+pub fn fit_set(name: &str) -> Result<FitSet> {
+    Ok(match name {
+        "all" => FitSet::All,
+        "extrinsics" => FitSet::Extrinsics,
+        "linear" => FitSet::Linear,
+        other => bail!("fit '{other}': expected all, extrinsics or linear"),
+    })
+}
+
+/// The nominal kinematics of `[arm] kinematics` (preset name, chain `.toml` or `.urdf`), with
+/// the fiducial offset of `[fiducial] offset_mm`. The paper arm's IK keeps the study's 45° tool
+/// pitch; other chains solve for position only.
+pub fn nominal_kinematics(loaded: &LoadedRig) -> Result<ChainKinematics> {
+    let rig = &loaded.rig;
+    let spec = rig.arm.kinematics.trim();
+    let (chain, ik) = match spec {
+        "paper-arm" => (Chain::paper_arm(), IkOptions::tool_pitch(FRAC_PI_4)),
+        "openmanipulator-x" => (Chain::openmanipulator_x(), IkOptions::default()),
+        path if path.ends_with(".urdf") => {
+            let (Some(base), Some(tip)) = (&rig.arm.urdf_base_link, &rig.arm.urdf_tip_link) else {
+                bail!("arm.kinematics '{path}' is a URDF: set arm.urdf_base_link and arm.urdf_tip_link");
+            };
+            let file = loaded.resolve(path);
+            let chain = Chain::from_urdf_file(&file, base, tip)
+                .with_context(|| format!("arm.kinematics: reading {}", file.display()))?;
+            (chain, IkOptions::default())
+        }
+        path if path.ends_with(".toml") => {
+            let file = loaded.resolve(path);
+            let chain = Chain::from_toml_file(&file)
+                .with_context(|| format!("arm.kinematics: reading {}", file.display()))?;
+            (chain, IkOptions::default())
+        }
+        other => bail!(
+            "arm.kinematics '{other}': expected a preset (paper-arm, openmanipulator-x) or a \
+             path ending in .toml or .urdf"
+        ),
+    };
+    let o = rig.fiducial.offset_mm;
+    let chain = chain
+        .with_fiducial(Vector3::new(o[0], o[1], o[2]) / 1000.0)
+        .context("fiducial.offset_mm")?;
+    Ok(ChainKinematics::new(chain, ik))
+}
+
+/// The nominal camera models of `[cameras]` (left, right), in metres.
+pub fn nominal_models(loaded: &LoadedRig) -> Result<[CameraModel; 2]> {
+    let c = &loaded.rig.cameras;
+    let read = |field: &str, p: &str| -> Result<CameraModel> {
+        let path = loaded.resolve(p);
+        let file = ModelFile::read_in_metres(&path, c.model_unit_mm / 1000.0)
+            .with_context(|| format!("cameras.{field}: reading {}", path.display()))?;
+        Ok(file.model)
+    };
+    Ok([
+        read("left_model", &c.left_model)?,
+        read("right_model", &c.right_model)?,
+    ])
+}
+
+/// Loop settings from `[arm]` and `[hips]`. The approach comes from above the target (against
+/// the chain's `down`).
+pub fn loop_settings(rig: &Rig, kinematics: &ChainKinematics) -> Result<LoopSettings> {
+    let h = &rig.hips;
+    let planner = PlannerSettings {
+        steps: h.transition_steps,
+        approach_distance_m: h.approach_distance_mm / 1000.0,
+        direction: ApproachDirection::Standoff(-kinematics.chain.down().into_inner()),
+        max_joint_step_rad: h.max_joint_step_deg.to_radians(),
+        backlash_takeup_rad: h.backlash_takeup_deg.to_radians(),
+        ..PlannerSettings::default()
+    };
+    planner.validate().context("[hips] approach settings")?;
+    Ok(LoopSettings {
+        move_timeout: Duration::from_millis(rig.arm.move_timeout_ms),
+        fit: FitOptions::default().with_fit_set(fit_set(&h.fit)?),
+        policy: weight_policy(&h.weight_policy)?,
+        planner,
+        tool_axis: None,
+        tag_centre: match h.tag_centre.as_str() {
+            "detector" => TagCentre::Detector,
+            _ => TagCentre::UndistortedCorners,
+        },
+    })
+}
