@@ -79,6 +79,27 @@ pub enum TagCentre {
     UndistortedCorners,
 }
 
+impl TagCentre {
+    /// The pixel of detection `d` by this rule; `model` is the camera's nominal model (none:
+    /// the detector's centre).
+    pub fn pixel(self, d: &Detection, model: Option<&CameraModel>) -> Vector2<f64> {
+        if self == TagCentre::Detector {
+            return d.center;
+        }
+        match (&d.corners, model) {
+            (Some(corners), Some(model)) => match model.square_centre_px(corners) {
+                Ok(q) if q.iter().all(|x| x.is_finite()) => q,
+                Ok(_) => d.center,
+                Err(e) => {
+                    tracing::debug!("keeping the detector's tag centre: {e}");
+                    d.center
+                }
+            },
+            _ => d.center,
+        }
+    }
+}
+
 /// Settings of the loop.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoopSettings {
@@ -294,20 +315,9 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
 
     /// The pixel of detection `d` in camera `k` by [`LoopSettings::tag_centre`].
     fn centre_of(&self, k: usize, d: &Detection) -> Vector2<f64> {
-        if self.settings.tag_centre == TagCentre::Detector {
-            return d.center;
-        }
-        match (&d.corners, self.nominal.as_ref().map(|m| &m[k])) {
-            (Some(corners), Some(model)) => match model.square_centre_px(corners) {
-                Ok(q) if q.iter().all(|x| x.is_finite()) => q,
-                Ok(_) => d.center,
-                Err(e) => {
-                    tracing::debug!("camera {k}: keeping the detector's tag centre: {e}");
-                    d.center
-                }
-            },
-            _ => d.center,
-        }
+        self.settings
+            .tag_centre
+            .pixel(d, self.nominal.as_ref().map(|m| &m[k]))
     }
 
     fn move_to(&mut self, goal: &[f64], what: &str) -> Result<Vec<f64>> {

@@ -1,6 +1,9 @@
 //! The realistic variant's sensor: both truth cameras render 8-bit images of the AprilTag
 //! fiducial on the simulated arm (ray cast through the drifted CAHVOR models, 3 × 3
-//! supersampled around the plate, blur, noise) and the `vision` AprilTag tracker finds it.
+//! supersampled around the plate, blur, noise) and the `vision` AprilTag tracker finds it; its
+//! pixel is taken from the tag's corners through the nominal models' distortion, as the HIPS
+//! loop does on a rig ([`TagCentre`]), unless the library's centre is asked for. Every
+//! detection is also scored against the truth projection ([`DetectionErrorStats`]).
 //!
 //! The fiducial: tag36h11 id 0, `setup.plate_size_m` (60 mm) black square, on a plate at the flange origin facing
 //! back along the last link (printed face towards −x of the flange; columns along the flange
@@ -83,14 +86,7 @@ impl ImageSensor {
     /// Detection `d` of camera `k` with its centre taken by `self.tag_centre`.
     fn centre(&self, k: usize, d: Option<Detection>) -> Option<Detection> {
         let mut d = d?;
-        if self.tag_centre == TagCentre::UndistortedCorners {
-            if let Some(q) = d
-                .corners
-                .and_then(|c| self.nominal_cameras[k].square_centre_px(&c).ok())
-            {
-                d.center = q;
-            }
-        }
+        d.center = self.tag_centre.pixel(&d, Some(&self.nominal_cameras[k]));
         Some(d)
     }
 }
