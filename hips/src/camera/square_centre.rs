@@ -80,16 +80,7 @@ mod tests {
 
     /// The paper's Table 1 camera (strong barrel distortion), 640 × 480.
     fn paper_camera() -> CameraModel {
-        CameraModel::cahvor(
-            Vector3::new(0.09147, -0.05154, 0.13049),
-            Vector3::new(0.932, 0.050, 0.359),
-            Vector3::new(265.423, 355.507, 110.901),
-            Vector3::new(36.251, 2.523, 367.422),
-            Vector3::new(0.920, 0.048, 0.388),
-            Vector3::new(0.000, -0.275, 0.0482),
-        )
-        .unwrap()
-        .with_image_size(640, 480)
+        crate::testutil::left_truth()
     }
 
     /// Corners and centre of a `side` square at `centre`, spanned by unit `s`, `t`.
