@@ -381,6 +381,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         }
         self.preplan = done;
         let takeup = self.settings.planner.backlash_takeup_rad;
+        let lower = self.kinematics.lower_limits_rad();
         let mut current = None;
         for (i, pose) in poses.iter().enumerate().skip(self.preplan.len()) {
             let what = format!("to preplan pose {i}");
@@ -389,13 +390,14 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
                     Some(q) => q,
                     None => self.read_now("before the preplan")?,
                 };
-                let lower = self.kinematics.lower_limits_rad();
                 if let Some(w) = take_up_waypoint(&from, pose, takeup, lower.as_deref()) {
                     self.move_to(&w, &format!("{what} (backlash take-up)"))?;
                 }
             }
             let joints = self.move_to(pose, &what)?;
-            current = Some(joints.clone());
+            if takeup > 0.0 {
+                current = Some(joints.clone());
+            }
             let obs = self.observe(joints, &what)?;
             self.notify(EventKind::Preplan { index: i }, pose, &obs)?;
             self.preplan.push(obs);

@@ -47,7 +47,7 @@ pub struct ImageSensor {
     pub centre_errors_px: [Vec<Vector2<f64>>; 2],
 }
 
-/// Mean and RMS length of detection errors (px).
+/// Mean, per-axis standard deviation and largest length of detection errors (px).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DetectionErrorStats {
     /// Detections scored.
