@@ -211,6 +211,47 @@ pub enum DriverError {
         /// What is wrong with the buffer.
         what: String,
     },
+    /// A camera's focus cannot be locked (autofocus stays on, or the focus will not hold).
+    #[error("camera {device} cannot lock its focus: {what}. {hint}")]
+    FocusNotLocked {
+        /// Device path.
+        device: String,
+        /// What the camera did.
+        what: String,
+        /// What to do about it.
+        hint: String,
+    },
+    /// Auto exposure did not settle within the allowed frames.
+    #[error("camera {device}: auto exposure did not settle in {frames} frames (brightness still varies by {spread:.1} grey levels). {hint}")]
+    CameraNotSettled {
+        /// Device path.
+        device: String,
+        /// Frames read.
+        frames: u32,
+        /// Spread of the mean brightness over the last frames compared (grey levels).
+        spread: f64,
+        /// What to do about it.
+        hint: String,
+    },
+    /// A camera is not the one the rig records (another serial or USB port, or left and
+    /// right swapped).
+    #[error("camera {device}: {what}. {hint}")]
+    CameraIdentity {
+        /// Device path.
+        device: String,
+        /// What was expected and found.
+        what: String,
+        /// What to do about it.
+        hint: String,
+    },
+    /// An image file (`hips detect`, a raw recording) could not be read or decoded.
+    #[error("image {}: {what}", path.display())]
+    ImageFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        what: String,
+    },
     /// No frame arrived from a camera within the frame timeout.
     #[error("camera {device} stalled: no frame for {waited_ms:.0} ms. {hint}")]
     CameraStalled {

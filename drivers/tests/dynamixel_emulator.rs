@@ -507,6 +507,7 @@ fn port_lost_mid_run_errors_in_bounded_time_and_keeps_the_dataset() {
             right_px: None,
             time_s: i as f64,
             note: String::new(),
+            focus: [None, None],
         };
         w.write(&r).unwrap();
         written.push(r);

@@ -46,6 +46,35 @@ pub struct SampleRecord {
     /// Free-form note (why a detection was missing, the approach step, …).
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub note: String,
+    /// The cameras' locked focus `[left, right]` (device units) when the sample was taken;
+    /// `None` for a camera without a focus value. A fit refuses to mix focus values
+    /// ([`single_focus`]).
+    #[serde(default, skip_serializing_if = "no_focus")]
+    pub focus: [Option<i64>; 2],
+}
+
+fn no_focus(f: &[Option<i64>; 2]) -> bool {
+    f.iter().all(Option::is_none)
+}
+
+/// Check that all `records` were taken at one focus, and return it (`[None, None]` for no
+/// records or cameras without focus values). `path` names the dataset in the error, which
+/// names the first record that differs.
+pub fn single_focus(records: &[SampleRecord], path: &Path) -> Result<[Option<i64>; 2]> {
+    let Some(first) = records.first() else {
+        return Ok([None, None]);
+    };
+    for (line, r) in records.iter().enumerate() {
+        if let Some(k) = (0..2).find(|&k| r.focus[k] != first.focus[k]) {
+            return Err(HipsError::MixedFocus {
+                what: format!("{}: line {} (sample {})", path.display(), line + 1, r.index),
+                camera: ["left", "right"][k].into(),
+                first: first.focus[k],
+                now: r.focus[k],
+            });
+        }
+    }
+    Ok(first.focus)
 }
 
 impl SampleRecord {
@@ -247,7 +276,32 @@ mod tests {
             },
             time_s: i as f64 * 0.5,
             note: String::new(),
+            focus: [None, None],
         }
+    }
+
+    #[test]
+    fn a_fit_refuses_samples_of_different_focus() {
+        let path = Path::new("run/samples.jsonl");
+        let focused = |i: usize, l: i64| SampleRecord {
+            focus: [Some(l), None],
+            ..rec(i)
+        };
+        let same = vec![focused(0, 30), focused(1, 30), focused(2, 30)];
+        assert_eq!(single_focus(&same, path).unwrap(), [Some(30), None]);
+        assert_eq!(single_focus(&[], path).unwrap(), [None, None]);
+        let mixed = vec![focused(0, 30), focused(1, 30), focused(2, 45)];
+        let e = single_focus(&mixed, path).unwrap_err();
+        assert!(
+            matches!(&e, HipsError::MixedFocus { first: Some(30), now: Some(45), camera, .. } if camera == "left"),
+            "{e}"
+        );
+        assert!(e.to_string().contains("line 3"), "{e}");
+        // Focus is written only when a camera has one, and read back exactly.
+        let json = serde_json::to_string(&rec(0)).unwrap();
+        assert!(!json.contains("focus"), "{json}");
+        let back: SampleRecord = serde_json::from_str(&serde_json::to_string(&focused(1, 7)).unwrap()).unwrap();
+        assert_eq!(back.focus, [Some(7), None]);
     }
 
     fn tmp(name: &str) -> PathBuf {

@@ -24,6 +24,19 @@ pub enum HipsError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// Samples taken with different focus values: the lens changed between them, so no one
+    /// camera model fits them all.
+    #[error("{what}: camera {camera} was focused at {first:?} for the earlier samples but at {now:?} for this one; a fit cannot mix them (lock the focus: the rig's [cameras] focus)")]
+    MixedFocus {
+        /// Where (a dataset line, a pose).
+        what: String,
+        /// Which camera (`left`, `right`).
+        camera: String,
+        /// The focus of the earlier samples (device units; `None`: no focus value).
+        first: Option<i64>,
+        /// The focus of this sample.
+        now: Option<i64>,
+    },
     /// A dataset record that cannot be used.
     #[error("{path}: line {line}: {reason}")]
     Dataset {

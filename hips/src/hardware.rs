@@ -63,6 +63,13 @@ pub trait StereoCamera {
     /// Capture a fresh pair: both frames must have been exposed after this call started, so a
     /// pair never mixes arm poses. Returns an error when a camera stalls past its timeout.
     fn capture(&mut self) -> Result<StereoFrame, Self::Error>;
+
+    /// The locked focus of each camera `[left, right]` (device units), recorded with every
+    /// sample so that a fit can refuse samples taken at different focus values; `None` where a
+    /// camera has no focus value (simulated, fixed-focus lens, or focus left unlocked).
+    fn focus(&self) -> [Option<i64>; 2] {
+        [None, None]
+    }
 }
 
 /// One fiducial detection in one image, in the project's pixel convention.

@@ -54,6 +54,8 @@ pub struct ObservationEvent<'a> {
     pub goal_rad: &'a [f64],
     /// What was observed there (joints read back, pixels).
     pub observation: &'a Observation,
+    /// The cameras' locked focus `[left, right]` at this stop ([`StereoCamera::focus`]).
+    pub focus: [Option<i64>; 2],
 }
 
 /// The error an observer returns to stop the loop (e.g. the dataset cannot be written, or the
@@ -189,6 +191,8 @@ pub struct HipsLoop<A, C, T, K> {
     preplan: Vec<Observation>,
     fits: Option<[FitResult; 2]>,
     observer: Option<Observer>,
+    /// The focus of the samples so far (set by the first observation or a resume).
+    sample_focus: Option<[Option<i64>; 2]>,
 }
 
 /// Refuse a joint reading with a NaN or infinite value (a driver or encoder fault), naming the
@@ -223,6 +227,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             models: None,
             preplan: Vec::new(),
             fits: None,
+            sample_focus: None,
             observer: None,
         }
     }
@@ -244,6 +249,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
                 kind,
                 goal_rad: goal,
                 observation: obs,
+                focus: self.cameras.focus(),
             };
             f(&event).map_err(|source| HipsError::Hardware {
                 what: match kind {
@@ -282,13 +288,40 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         &self.preplan
     }
 
+    /// Declare the focus of samples taken earlier (a resumed run's records,
+    /// [`crate::dataset::single_focus`]): a later observation at another focus is refused.
+    pub fn set_sample_focus(&mut self, focus: [Option<i64>; 2]) {
+        self.sample_focus = Some(focus);
+    }
+
+    /// The focus the samples so far were taken at.
+    pub fn sample_focus(&self) -> Option<[Option<i64>; 2]> {
+        self.sample_focus
+    }
+
+    /// Refuse an observation at another focus than the earlier samples'.
+    fn check_focus(&mut self, what: &str) -> Result<()> {
+        let now = self.cameras.focus();
+        let first = *self.sample_focus.get_or_insert(now);
+        match (0..2).find(|&k| first[k] != now[k]) {
+            None => Ok(()),
+            Some(k) => Err(HipsError::MixedFocus {
+                what: format!("capturing images {what}"),
+                camera: ["left", "right"][k].into(),
+                first: first[k],
+                now: now[k],
+            }),
+        }
+    }
+
     /// Capture a pair and look for the fiducial near where the current models put the nominal
-    /// FK of `joints`.
+    /// FK of `joints`. Refuses a pair taken at another focus than the earlier samples.
     pub fn observe(&mut self, joints: Vec<f64>, what: &str) -> Result<Observation> {
         let frame = self
             .cameras
             .capture()
             .map_err(hw(format!("capturing images {what}")))?;
+        self.check_focus(what)?;
         let p = self.kinematics.fiducial_position(&joints)?;
         let mut pixels = [None, None];
         let mut misses = [None, None];

@@ -39,6 +39,8 @@ struct World {
     /// When set, the fiducial is a square tag of this side (m) facing −x: the tracker reports
     /// its projected corners and, as a detector does, their diagonals' intersection.
     tag_side_m: Option<f64>,
+    /// The cameras' focus; the left one changes to `.1` after `.0` moves when set.
+    refocus_after_moves: Option<(usize, i64)>,
     rng: ChaCha8Rng,
 }
 
@@ -74,8 +76,15 @@ impl Arm for MockArm {
     }
 }
 
-struct MockCameras;
+struct MockCameras(Rc<RefCell<World>>);
 impl StereoCamera for MockCameras {
+    fn focus(&self) -> [Option<i64>; 2] {
+        let w = self.0.borrow();
+        match w.refocus_after_moves {
+            Some((n, f)) if w.moves > n => [Some(f), Some(20)],
+            _ => [Some(30), Some(20)],
+        }
+    }
     type Error = MockError;
     fn capture(&mut self) -> std::result::Result<StereoFrame, MockError> {
         let f = |v: u8| Frame {
@@ -197,6 +206,7 @@ fn world() -> Rc<RefCell<World>> {
         observations: 0,
         noise_px: 0.0,
         tag_side_m: None,
+        refocus_after_moves: None,
         rng: ChaCha8Rng::seed_from_u64(5),
     }))
 }
@@ -211,7 +221,7 @@ fn make_loop(w: &Rc<RefCell<World>>) -> MockLoop {
     };
     HipsLoop::new(
         MockArm(w.clone()),
-        MockCameras,
+        MockCameras(w.clone()),
         MockTracker(w.clone(), truth.clone()),
         Gantry,
         settings,
@@ -261,6 +271,33 @@ fn loop_puts_the_tool_on_an_image_target_despite_the_kinematic_error() {
     assert!(report.steps.iter().all(|s| s.moves >= 1));
     let predicted = report.predicted.unwrap();
     assert!(predicted.precision_rss_mm < 1e-3, "{predicted:?}");
+}
+
+#[test]
+fn a_refocus_between_samples_stops_the_preplan_naming_the_camera() {
+    let w = world();
+    w.borrow_mut().refocus_after_moves = Some((5, 42));
+    let mut hips = make_loop(&w);
+    let e = hips.run_preplan(&preplan_poses()).unwrap_err();
+    match &e {
+        HipsError::MixedFocus {
+            camera, first, now, what,
+        } => {
+            assert_eq!(camera, "left");
+            assert_eq!((*first, *now), (Some(30), Some(42)));
+            assert!(what.contains("preplan pose 5"), "{what}");
+        }
+        other => panic!("unexpected {other}"),
+    }
+    assert_eq!(hips.preplan().len(), 5);
+    // A resumed run declares its records' focus: a camera now focused elsewhere is refused.
+    let w = world();
+    let mut hips = make_loop(&w);
+    hips.set_sample_focus([Some(31), Some(20)]);
+    assert!(matches!(
+        hips.run_preplan(&preplan_poses()),
+        Err(HipsError::MixedFocus { .. })
+    ));
 }
 
 #[test]
@@ -502,7 +539,7 @@ fn a_nan_joint_reading_is_refused_naming_the_joint_and_the_move() {
     };
     let mut hips = HipsLoop::new(
         arm,
-        MockCameras,
+        MockCameras(w.clone()),
         MockTracker(w.clone(), truth.clone()),
         Gantry,
         LoopSettings::default(),

@@ -27,7 +27,9 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use drivers::camera::{
-    open_v4l2_stereo, CameraConfig, PairingConfig, PixelFormat, ReplayCamera, V4l2StereoCamera,
+    open_v4l2_side_by_side, open_v4l2_stereo, CameraConfig, ControlSettings, ExposureSetting,
+    FocusSetting, GainSetting, PairingConfig, PixelFormat, ReplayCamera, Settle,
+    V4l2SideBySideCamera, V4l2Source, V4l2StereoCamera,
 };
 use drivers::dynamixel::{ArmConfig, Direction, DynamixelArm, JointConfig, Model};
 use drivers::DriverError;
@@ -48,7 +50,7 @@ use vision::VisionError;
 use super::mock_hardware::{lock_queue, mock_parts, mock_scene, OracleQueue};
 pub use super::mock_hardware::{MockTruth, OracleCameras};
 use super::rig_settings::{loop_settings, nominal_kinematics, nominal_models};
-use crate::rig::{ArmDriver, CameraDriver, FiducialKind, LoadedRig, Rig};
+use crate::rig::{identity_of, ArmDriver, CameraDriver, CameraSection, FiducialKind, FocusField, LoadedRig, Rig};
 
 /// An error of one of the erased drivers.
 #[derive(Debug, thiserror::Error)]
@@ -145,8 +147,47 @@ pub enum RigCameras {
     Oracle(Box<OracleCameras>),
     /// Two V4L2 USB cameras.
     V4l2(Box<V4l2StereoCamera>),
+    /// One V4L2 side-by-side stereo module.
+    V4l2SideBySide(Box<V4l2SideBySideCamera>),
     /// A recorded folder of pairs.
     Replay(Box<ReplayCamera>),
+}
+
+/// What the run's record says about one V4L2 camera: the mode and every control as read
+/// back at open, its identity.
+fn source_record(side: &str, src: &V4l2Source) -> serde_json::Value {
+    let m = src.mode();
+    serde_json::json!({
+        "side": side,
+        "device": src.config().device_name(),
+        "usb": drivers::camera::usb_identity(&src.config().device, std::path::Path::new("/sys")),
+        "card": m.card,
+        "bus": m.bus,
+        "format": m.format.name(),
+        "width": m.width,
+        "height": m.height,
+        "fps": 1.0 / m.frame_interval.as_secs_f64(),
+        "fresh_margin_frames": src.fresh_margin(),
+        "latency_ms": src.config().latency.as_secs_f64() * 1e3,
+        "controls": m.controls,
+    })
+}
+
+impl RigCameras {
+    /// The record of the cameras' settings as read back at open (V4L2 only).
+    pub fn record(&self) -> Option<serde_json::Value> {
+        match self {
+            RigCameras::V4l2(c) => Some(serde_json::json!({
+                "layout": "separate",
+                "cameras": [source_record("left", c.left()), source_record("right", c.right())],
+            })),
+            RigCameras::V4l2SideBySide(c) => Some(serde_json::json!({
+                "layout": "side-by-side",
+                "cameras": [source_record("both", c.source())],
+            })),
+            _ => None,
+        }
+    }
 }
 
 impl StereoCamera for RigCameras {
@@ -157,8 +198,17 @@ impl StereoCamera for RigCameras {
             RigCameras::Mock(c) => c.capture()?,
             RigCameras::Oracle(c) => c.capture()?,
             RigCameras::V4l2(c) => c.capture()?,
+            RigCameras::V4l2SideBySide(c) => c.capture()?,
             RigCameras::Replay(c) => c.capture()?,
         })
+    }
+
+    fn focus(&self) -> [Option<i64>; 2] {
+        match self {
+            RigCameras::V4l2(c) => c.focus(),
+            RigCameras::V4l2SideBySide(c) => c.focus(),
+            _ => [None, None],
+        }
     }
 }
 
@@ -251,6 +301,12 @@ pub struct RigHardware {
 }
 
 impl RigHardware {
+    /// The record of the cameras' settings as read back at open (V4L2 rigs), for the run
+    /// folder's `cameras.json`.
+    pub fn camera_record(&self) -> Option<serde_json::Value> {
+        self.cameras.record()
+    }
+
     /// Whether the arm is real hardware (ask before moving it).
     pub fn is_real_arm(&self) -> bool {
         !matches!(self.arm.driver, RigArmDriver::Mock(_))
@@ -349,26 +405,82 @@ fn dynamixel_arm(rig: &Rig, chain: &Chain) -> Result<DynamixelArm> {
     DynamixelArm::connect(config).with_context(|| format!("arm: connecting on {}", a.port))
 }
 
-fn v4l2_cameras(loaded: &LoadedRig) -> Result<V4l2StereoCamera> {
-    let c = &loaded.rig.cameras;
+/// The camera settings of a rig's `[cameras]`: a configuration for `device` (focus,
+/// exposure, gain, anti-flicker, latency) and the pairing (skew, stall timeout, replug time,
+/// settling under auto exposure).
+pub fn v4l2_settings(c: &CameraSection, device: &str) -> Result<(CameraConfig, PairingConfig)> {
     let format: PixelFormat = c.format.parse().context("cameras.format")?;
-    let make = |device: &str| CameraConfig {
+    let exposure = if c.exposure > 0 {
+        ExposureSetting::Manual(drivers::camera::controls::exposure_from_device_units(c.exposure))
+    } else {
+        ExposureSetting::Auto
+    };
+    let focus = match &c.focus {
+        FocusField::Value(v) => FocusSetting::Fixed(*v),
+        FocusField::Word(w) if w == "leave" => FocusSetting::Leave,
+        FocusField::Word(_) => FocusSetting::Hold,
+    };
+    let config = CameraConfig {
         format,
         width: c.width,
         height: c.height,
         fps: (c.fps > 0).then_some(c.fps),
-        exposure: (c.exposure > 0)
-            .then(|| drivers::camera::controls::exposure_from_device_units(c.exposure)),
-        gain: (c.gain >= 0).then_some(c.gain),
+        controls: ControlSettings {
+            focus,
+            exposure,
+            gain: if c.gain >= 0 {
+                GainSetting::Fixed(c.gain)
+            } else {
+                GainSetting::Default
+            },
+            power_line_hz: c.power_line_hz,
+        },
+        latency: Duration::from_millis(c.latency_ms),
         ..CameraConfig::new(device)
+    };
+    let defaults = PairingConfig::default();
+    let settle = match (exposure, c.settle_frames) {
+        (ExposureSetting::Manual(_), _) => Settle::Off,
+        (ExposureSetting::Auto, 0) => Settle::auto_exposure(),
+        (ExposureSetting::Auto, n) => Settle::Frames(n),
     };
     let pairing = PairingConfig {
         max_skew: Duration::from_millis(c.max_skew_ms),
         frame_timeout: Duration::from_millis(c.timeout_ms),
-        ..PairingConfig::default()
+        max_reopen_attempts: (c.replug_timeout_ms as f64 / defaults.reopen_delay.as_millis() as f64)
+            .ceil()
+            .max(1.0) as u32,
+        settle,
+        ..defaults
     };
-    open_v4l2_stereo(&make(&c.left_device), &make(&c.right_device), pairing)
-        .with_context(|| format!("cameras: opening {} and {}", c.left_device, c.right_device))
+    Ok((config, pairing))
+}
+
+/// Open the V4L2 cameras of a `[cameras]` section (two cameras, or a side-by-side module),
+/// checking the identities it records.
+pub fn open_v4l2_cameras(c: &CameraSection) -> Result<RigCameras> {
+    let identity = |field: &str, value: &str| -> Result<_> {
+        if value.is_empty() {
+            return Ok(None);
+        }
+        identity_of(value)
+            .map(Some)
+            .with_context(|| format!("{field} {value:?}: expected serial:SERIAL or usb:PORT"))
+    };
+    if c.layout == "side-by-side" {
+        let (mut config, pairing) = v4l2_settings(c, &c.device)?;
+        config.identity = identity("cameras.left_identity", &c.left_identity)?;
+        let cam = open_v4l2_side_by_side(&config, pairing)
+            .with_context(|| format!("cameras: opening the side-by-side module {}", c.device))?;
+        return Ok(RigCameras::V4l2SideBySide(Box::new(cam)));
+    }
+    let (mut left, pairing) = v4l2_settings(c, &c.left_device)?;
+    let (mut right, _) = v4l2_settings(c, &c.right_device)?;
+    left.identity = identity("cameras.left_identity", &c.left_identity)?;
+    right.identity = identity("cameras.right_identity", &c.right_identity)?;
+    let cam = open_v4l2_stereo(&left, &right, pairing)
+        .with_context(|| format!("cameras: opening {} and {}", c.left_device, c.right_device))?;
+    Ok(RigCameras::V4l2(Box::new(cam)))
 }
 
 /// The joint speed of the rig's moves (rad/s): `arm.profile_velocity_deg_s` capped by
@@ -483,10 +595,7 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
                 (RigCameras::Mock(Box::new(cams)), tracker_of(rig)?)
             }
         }
-        CameraDriver::V4l2 => (
-            RigCameras::V4l2(Box::new(v4l2_cameras(loaded)?)),
-            tracker_of(rig)?,
-        ),
+        CameraDriver::V4l2 => (open_v4l2_cameras(&rig.cameras)?, tracker_of(rig)?),
         CameraDriver::Replay => {
             if rig.cameras.replay_dir.trim().is_empty() {
                 bail!("cameras.driver = \"replay\" needs cameras.replay_dir");
@@ -506,6 +615,7 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
         match (&cameras, rig.cameras.driver) {
             (RigCameras::Oracle(_), _) => "oracle",
             (_, CameraDriver::Mock) => "rendered",
+            (RigCameras::V4l2SideBySide(_), _) => "v4l2 side-by-side",
             (_, CameraDriver::V4l2) => "v4l2",
             (_, CameraDriver::Replay) => "replay",
         },

@@ -68,6 +68,7 @@ pub fn recording_observer(
             right_px: px(o.pixels[1]),
             time_s: started.elapsed().as_secs_f64(),
             note: notes.join("; "),
+            focus: e.focus,
         })?;
         if let EventKind::Preplan { index } = e.kind {
             state.preplan_recorded.store(index + 1, Ordering::SeqCst);

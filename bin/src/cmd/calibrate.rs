@@ -4,8 +4,10 @@
 //! plots into the run folder.
 //!
 //! Run folder: `plan.json` (the poses, so `--resume` continues with the same list),
-//! `samples.jsonl` (one record per pose), `left.cahvor`/`right.cahvor`, `report.json`,
-//! `report.txt`, `residuals-left.png`/`residuals-right.png`.
+//! `samples.jsonl` (one record per pose, with the cameras' focus), `cameras.json` (V4L2: every
+//! camera control as read back at open; `cameras-resumed-N.json` for a resume after N poses),
+//! `left.cahvor`/`right.cahvor`, `report.json` (with a warning when the fitted baseline points
+//! the wrong way), `report.txt`, `residuals-left.png`/`residuals-right.png`.
 //!
 //! Ctrl-C finishes the current move and observation, records it, stops the arm, and exits
 //! non-zero saying how to resume. Before the first motion of a real arm the planned motion is
@@ -34,6 +36,9 @@ use crate::rig::{self, LoadedRig};
 
 /// The dataset file of a run folder.
 pub const DATASET_FILE: &str = "samples.jsonl";
+
+/// The cameras' settings as read back at open (controls, focus, mode, identity), V4L2 rigs.
+pub const CAMERAS_FILE: &str = "cameras.json";
 
 /// Calibrate the cameras of a rig (Static HIPS).
 #[derive(Debug, ClapArgs)]
@@ -226,7 +231,8 @@ pub fn run(args: Args) -> Result<()> {
             (DatasetWriter::create(&dataset)?, Vec::new())
         };
         let done = done_of(&records, &plan, &dataset)?;
-        (plan, writer, done)
+        let focus = hips::dataset::single_focus(&records, &dataset)?;
+        (plan, writer, (done, (!records.is_empty()).then_some(focus)))
     } else {
         if dataset.exists() {
             bail!(
@@ -257,8 +263,19 @@ pub fn run(args: Args) -> Result<()> {
                 .collect(),
         };
         plan.write(&dir)?;
-        (plan, DatasetWriter::create(&dataset)?, Vec::new())
+        (plan, DatasetWriter::create(&dataset)?, (Vec::new(), None))
     };
+    let (done, done_focus) = done;
+    let cameras_file = dir.join(CAMERAS_FILE);
+    if let Some(record) = hw.camera_record() {
+        let name = if resume {
+            dir.join(format!("cameras-resumed-{}.json", done.len()))
+        } else {
+            cameras_file.clone()
+        };
+        std::fs::write(&name, serde_json::to_string_pretty(&record)? + "\n")
+            .with_context(|| format!("writing {}", name.display()))?;
+    }
     let predicted: Vec<[Vector2<f64>; 2]> = plan
         .predicted_px
         .iter()
@@ -300,6 +317,9 @@ pub fn run(args: Args) -> Result<()> {
     progress.set_position(start as u64);
 
     let (mut hips_loop, _truth) = hw.into_loop();
+    if let Some(focus) = done_focus {
+        hips_loop.set_sample_focus(focus);
+    }
     hips_loop.set_observer(recording_observer(
         writer,
         progress.clone(),
@@ -327,18 +347,26 @@ pub fn run(args: Args) -> Result<()> {
     }
     let fits = hips_loop.static_fit().context("the Static fit")?;
     let samples = hips_loop.samples_of(hips_loop.preplan())?;
+    let baseline = hips::camera::check_baseline(&fits[0].model, &fits[1].model);
+    let warnings: Vec<String> = baseline.warning().into_iter().collect();
     let extra = json!({
         "command": "calibrate",
         "rig": rig.name,
         "run_dir": dir.display().to_string(),
         "preplan_poses": plan.poses_rad.len(),
         "fit": rig.hips.fit,
+        "baseline": baseline,
+        "focus": hips_loop.sample_focus(),
+        "warnings": warnings,
     });
     let (doc, text) =
         write_fit_report(&dir, "hips calibrate: Static HIPS", &fits, &samples, extra)?;
     if let Some(p) = &args.json {
         std::fs::write(p, serde_json::to_string_pretty(&doc)?)
             .with_context(|| format!("writing {}", p.display()))?;
+    }
+    for w in &warnings {
+        println!("  warning: {w}");
     }
     println!("{text}  wrote {}", dir.display());
     Ok(())

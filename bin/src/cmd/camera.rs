@@ -1,4 +1,7 @@
-//! `hips camera`: list V4L2 cameras, capture one stereo pair, record pairs for replay.
+//! `hips camera`: list V4L2 cameras (with the identities a rig records), capture one stereo
+//! pair, record pairs for replay. The cameras are opened exactly as a rig's `[cameras]` opens
+//! them (the options build one), with the same calibration controls, freshness, settling and
+//! recovery.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -7,11 +10,14 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use drivers::camera::{
-    exposure_from_ms, list_cameras, open_v4l2_stereo, parse_size, usb_controller, CameraConfig,
-    CameraInfo, NegotiatedMode, PairRecorder, PairingConfig, PixelFormat, V4l2StereoCamera,
+    exposure_from_ms, indistinguishable_pairs, list_cameras, parse_size, usb_controller,
+    CameraCounts, CameraInfo, PairRecorder, PixelFormat,
 };
-use hips::hardware::{Frame, StereoFrame};
+use hips::hardware::{Frame, StereoCamera, StereoFrame};
 use serde::Serialize;
+
+use crate::app::hardware::{open_v4l2_cameras, RigCameras};
+use crate::rig::{CameraDriver, CameraSection, FocusField};
 
 /// `hips camera …`
 #[derive(Debug, Args)]
@@ -40,12 +46,17 @@ struct ListArgs {
 /// How to open the two cameras.
 #[derive(Debug, Args)]
 struct StereoArgs {
-    /// Left camera (camera 0): /dev/videoN or, better, /dev/v4l/by-id/…-video-index0.
-    #[arg(long)]
-    left: PathBuf,
+    /// Left camera (camera 0): a /dev/v4l/by-id/… or /dev/v4l/by-path/… link (by-path for two
+    /// identical cameras without serial numbers), or /dev/videoN.
+    #[arg(long, required_unless_present = "device")]
+    left: Option<PathBuf>,
     /// Right camera (camera 1).
-    #[arg(long)]
-    right: PathBuf,
+    #[arg(long, required_unless_present = "device")]
+    right: Option<PathBuf>,
+    /// A side-by-side stereo module (one device, both images in one frame; --size is the whole
+    /// frame, e.g. 2560x720). Instead of --left/--right.
+    #[arg(long, conflicts_with_all = ["left", "right"])]
+    device: Option<PathBuf>,
     /// Pixel format: mjpeg (least USB bandwidth), yuyv or grey.
     #[arg(long, default_value = "mjpeg")]
     format: String,
@@ -55,12 +66,26 @@ struct StereoArgs {
     /// Frame rate (frames per second); the device default when left out.
     #[arg(long)]
     fps: Option<u32>,
-    /// Manual exposure time (ms); automatic exposure is left on when left out.
+    /// Manual exposure time (ms); left out, auto exposure is switched on (and waited for).
     #[arg(long = "exposure-ms")]
     exposure_ms: Option<f64>,
-    /// Analogue gain, in the camera's units (see `v4l2-ctl -l`).
+    /// Analogue gain, in the camera's units (see `v4l2-ctl -l`); left out, automatic gain or
+    /// the device's default gain.
     #[arg(long)]
     gain: Option<i64>,
+    /// Focus: hold (autofocus off, kept where it is), leave (autofocus as it is), or a
+    /// focus_absolute value.
+    #[arg(long, default_value = "hold")]
+    focus: String,
+    /// Mains frequency for the anti-flicker filter: 50, 60 or 0 (off).
+    #[arg(long = "power-line-hz")]
+    power_line_hz: Option<u32>,
+    /// Camera latency after exposure (ms), for the freshness margin.
+    #[arg(long = "latency-ms", default_value_t = drivers::camera::DEFAULT_LATENCY_MS)]
+    latency_ms: u64,
+    /// Under auto exposure, frames to skip before the first pair (0: wait until settled).
+    #[arg(long = "settle-frames", default_value_t = 0)]
+    settle_frames: u32,
     /// Largest accepted time between the two frames of a pair (ms).
     #[arg(long = "max-skew-ms", default_value_t = 20.0)]
     max_skew_ms: f64,
@@ -91,6 +116,10 @@ struct RecordArgs {
     /// Output folder (created); must not hold a recording already.
     #[arg(long)]
     out: PathBuf,
+    /// Keep the cameras' own MJPEG bytes (NNNNNN_left.jpg …) instead of decoded PNGs; they
+    /// replay through the same JPEG decoder as live frames. Two separate MJPEG cameras only.
+    #[arg(long)]
+    raw: bool,
 }
 
 /// Run `hips camera …`.
@@ -109,38 +138,62 @@ fn positive_ms(name: &str, ms: f64) -> Result<Duration> {
     Ok(Duration::from_secs_f64(ms / 1e3))
 }
 
-/// The two camera configurations and the pairing settings of the command line.
-fn configs(a: &StereoArgs) -> Result<(CameraConfig, CameraConfig, PairingConfig)> {
-    let format: PixelFormat = a.format.parse()?;
+/// The rig `[cameras]` section the command line describes.
+fn section(a: &StereoArgs) -> Result<CameraSection> {
+    let _: PixelFormat = a.format.parse()?;
     let (width, height) = parse_size(&a.size)?;
-    let exposure = a.exposure_ms.map(exposure_from_ms).transpose()?;
-    let make = |device: &Path| CameraConfig {
-        format,
-        width,
-        height,
-        fps: a.fps,
-        exposure,
-        gain: a.gain,
-        ..CameraConfig::new(device)
+    let exposure = match a.exposure_ms {
+        Some(ms) => {
+            let units = drivers::camera::controls::exposure_to_device_units(exposure_from_ms(ms)?)?;
+            units
+        }
+        None => 0,
     };
-    let left = make(&a.left);
-    let right = make(&a.right);
-    left.validate()?;
+    let focus = match a.focus.as_str() {
+        "hold" | "leave" => FocusField::Word(a.focus.clone()),
+        v => FocusField::Value(v.parse().map_err(|_| {
+            anyhow::anyhow!("--focus {v:?}: expected hold, leave or a focus_absolute value")
+        })?),
+    };
+    if let Some(hz) = a.power_line_hz {
+        if ![0, 50, 60].contains(&hz) {
+            bail!("--power-line-hz {hz}: expected 50, 60 or 0 (off)");
+        }
+    }
     let timeout = positive_ms("timeout-ms", a.timeout_ms)?;
     if timeout.is_zero() {
         bail!("--timeout-ms must be more than 0");
     }
-    let pairing = PairingConfig {
-        max_skew: positive_ms("max-skew-ms", a.max_skew_ms)?,
-        frame_timeout: timeout,
-        ..PairingConfig::default()
-    };
-    Ok((left, right, pairing))
+    let skew = positive_ms("max-skew-ms", a.max_skew_ms)?;
+    let path = |p: &Option<PathBuf>| p.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
+    Ok(CameraSection {
+        driver: CameraDriver::V4l2,
+        layout: if a.device.is_some() {
+            "side-by-side".into()
+        } else {
+            "separate".into()
+        },
+        device: path(&a.device),
+        left_device: path(&a.left),
+        right_device: path(&a.right),
+        format: a.format.clone(),
+        width,
+        height,
+        fps: a.fps.unwrap_or(0),
+        exposure,
+        gain: a.gain.unwrap_or(-1),
+        focus,
+        power_line_hz: a.power_line_hz,
+        latency_ms: a.latency_ms,
+        settle_frames: a.settle_frames,
+        max_skew_ms: skew.as_millis() as u64,
+        timeout_ms: timeout.as_millis() as u64,
+        ..CameraSection::default()
+    })
 }
 
-fn open(a: &StereoArgs) -> Result<V4l2StereoCamera> {
-    let (l, r, p) = configs(a)?;
-    open_v4l2_stereo(&l, &r, p).context("opening the stereo cameras")
+fn open(a: &StereoArgs) -> Result<RigCameras> {
+    open_v4l2_cameras(&section(a)?).context("opening the stereo cameras")
 }
 
 fn fps_text(f: f64) -> String {
@@ -170,6 +223,22 @@ fn list_text(cams: &[CameraInfo]) -> String {
         let _ = writeln!(out, "  {} ({}, {})", c.card, c.driver, c.bus);
         for link in &c.by_id {
             let _ = writeln!(out, "    by-id: {}", link.display());
+        }
+        for link in &c.by_path {
+            let _ = writeln!(out, "    by-path: {}", link.display());
+        }
+        if let (true, Some(u)) = (c.capture, &c.usb) {
+            let _ = writeln!(
+                out,
+                "    usb {}:{} at port {}; rig identity: {}",
+                u.vendor_id,
+                u.product_id,
+                u.port,
+                match &u.serial {
+                    Some(s) => format!("\"serial:{s}\" (or \"usb:{}\")", u.port),
+                    None => format!("\"usb:{}\" (no serial number)", u.port),
+                }
+            );
         }
         if !c.capture {
             let _ = writeln!(
@@ -206,6 +275,16 @@ fn list_text(cams: &[CameraInfo]) -> String {
             }
         }
     }
+    for (i, j) in indistinguishable_pairs(cams) {
+        let _ = writeln!(
+            out,
+            "note: {} and {} are the same model without distinct serial numbers: they cannot be \
+             told apart by id (their by-id links collide). Name them by path \
+             (/dev/v4l/by-path/…) and record their USB ports as left_identity/right_identity.",
+            cams[i].path.display(),
+            cams[j].path.display()
+        );
+    }
     let capture: Vec<&CameraInfo> = cams.iter().filter(|c| c.capture).collect();
     for (i, a) in capture.iter().enumerate() {
         for b in &capture[i + 1..] {
@@ -235,67 +314,34 @@ fn list(a: ListArgs) -> Result<()> {
     Ok(())
 }
 
-/// What capture.json says about one camera and its frame.
+/// What capture.json says about one frame.
 #[derive(Debug, Serialize)]
 struct FrameMeta {
-    device: String,
-    card: String,
-    bus: String,
-    format: String,
-    width: u32,
-    height: u32,
-    fps: f64,
-    exposure_ms: Option<f64>,
-    gain: Option<i64>,
     image: String,
     timestamp_ns: u64,
     sequence: u64,
 }
 
-#[derive(Debug, Serialize)]
-struct CaptureMeta {
-    left: FrameMeta,
-    right: FrameMeta,
-    skew_ms: f64,
-    left_counts: Counts,
-    right_counts: Counts,
-}
-
-#[derive(Debug, Serialize)]
-struct Counts {
-    dropped: u64,
-    stale: u64,
-    unpaired: u64,
-    corrupt: u64,
-    reopened: u64,
-}
-
-impl From<drivers::camera::CameraCounts> for Counts {
-    fn from(c: drivers::camera::CameraCounts) -> Self {
-        Counts {
-            dropped: c.dropped,
-            stale: c.stale,
-            unpaired: c.unpaired,
-            corrupt: c.corrupt,
-            reopened: c.reopened,
-        }
-    }
-}
-
-fn frame_meta(device: &str, mode: &NegotiatedMode, frame: &Frame, image: &str) -> FrameMeta {
+fn frame_meta(frame: &Frame, image: &str) -> FrameMeta {
     FrameMeta {
-        device: device.to_string(),
-        card: mode.card.clone(),
-        bus: mode.bus.clone(),
-        format: mode.format.name().to_string(),
-        width: mode.width,
-        height: mode.height,
-        fps: 1.0 / mode.frame_interval.as_secs_f64(),
-        exposure_ms: mode.exposure.map(|e| e.as_secs_f64() * 1e3),
-        gain: mode.gain,
         image: image.to_string(),
         timestamp_ns: u64::try_from(frame.timestamp.as_nanos()).unwrap_or(u64::MAX),
         sequence: frame.sequence,
+    }
+}
+
+/// The counts of the last capture, left and right.
+fn counts(cam: &RigCameras) -> (CameraCounts, CameraCounts, f64) {
+    match cam {
+        RigCameras::V4l2(c) => {
+            let r = c.last_report();
+            (r.left, r.right, r.skew.as_secs_f64() * 1e3)
+        }
+        RigCameras::V4l2SideBySide(c) => {
+            let r = c.last_report();
+            (r.left, r.right, 0.0)
+        }
+        _ => Default::default(),
     }
 }
 
@@ -308,6 +354,7 @@ fn capture(a: CaptureArgs) -> Result<()> {
         );
     }
     let mut cam = open(&a.stereo)?;
+    // The first capture waits for auto exposure to settle (the pairing's settle setting).
     let pair: StereoFrame = cam.capture().context("capturing a stereo pair")?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     for (name, frame) in [("left.png", &pair.left), ("right.png", &pair.right)] {
@@ -317,31 +364,23 @@ fn capture(a: CaptureArgs) -> Result<()> {
             .save(&path)
             .with_context(|| format!("writing {}", path.display()))?;
     }
-    let report = *cam.last_report();
-    let meta = CaptureMeta {
-        left: frame_meta(
-            &cam.left().config().device_name(),
-            cam.left().mode(),
-            &pair.left,
-            "left.png",
-        ),
-        right: frame_meta(
-            &cam.right().config().device_name(),
-            cam.right().mode(),
-            &pair.right,
-            "right.png",
-        ),
-        skew_ms: report.skew.as_secs_f64() * 1e3,
-        left_counts: report.left.into(),
-        right_counts: report.right.into(),
-    };
+    let (left_counts, right_counts, skew_ms) = counts(&cam);
+    let meta = serde_json::json!({
+        "cameras": cam.record(),
+        "focus": cam.focus(),
+        "left": frame_meta(&pair.left, "left.png"),
+        "right": frame_meta(&pair.right, "right.png"),
+        "skew_ms": skew_ms,
+        "left_counts": left_counts,
+        "right_counts": right_counts,
+    });
     std::fs::write(&meta_path, serde_json::to_string_pretty(&meta)? + "\n")
         .with_context(|| format!("writing {}", meta_path.display()))?;
     println!(
-        "captured a pair {}x{} (skew {:.1} ms) into {}",
-        meta.left.width,
-        meta.left.height,
-        meta.skew_ms,
+        "captured a pair {}x{} (skew {skew_ms:.1} ms, {} frames to settle) into {}",
+        pair.left.image.width(),
+        pair.left.image.height(),
+        left_counts.settling.max(right_counts.settling),
         a.out.display()
     );
     Ok(())
@@ -351,14 +390,23 @@ fn record(a: RecordArgs) -> Result<()> {
     if a.count == 0 {
         bail!("--count must be at least 1");
     }
+    if a.raw && (a.stereo.device.is_some() || a.stereo.format != "mjpeg") {
+        bail!("--raw keeps the MJPEG bytes of two separate cameras: use --format mjpeg with --left/--right");
+    }
     let pause = positive_ms("interval-ms", a.interval_ms)?;
     let mut cam = open(&a.stereo)?;
     let mut rec = PairRecorder::create(&a.out)?;
+    if let Some(record) = cam.record() {
+        let p = a.out.join("cameras.json");
+        std::fs::write(&p, serde_json::to_string_pretty(&record)? + "\n")
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
     let bar = indicatif::ProgressBar::new(a.count);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} pairs {elapsed} {msg}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
+    let mut total = (CameraCounts::default(), CameraCounts::default());
     for _ in 0..a.count {
         let pair = cam.capture().with_context(|| {
             format!(
@@ -368,13 +416,25 @@ fn record(a: RecordArgs) -> Result<()> {
                 a.out.display()
             )
         })?;
-        rec.record(&pair)?;
-        let r = cam.total_report();
+        match (&cam, a.raw) {
+            (RigCameras::V4l2(c), true) => {
+                let raw = c
+                    .last_raw()
+                    .context("internal: the cameras kept no raw frames of the pair")?;
+                rec.record_raw(&pair, raw)?;
+            }
+            _ => {
+                rec.record(&pair)?;
+            }
+        }
+        let (l, r, skew_ms) = counts(&cam);
+        total.0.dropped += l.dropped;
+        total.1.dropped += r.dropped;
+        total.0.reopened += l.reopened;
+        total.1.reopened += r.reopened;
         bar.set_message(format!(
-            "dropped {}/{} skew {:.1} ms",
-            r.left.dropped,
-            r.right.dropped,
-            r.skew.as_secs_f64() * 1e3
+            "dropped {}/{} skew {skew_ms:.1} ms",
+            total.0.dropped, total.1.dropped
         ));
         bar.inc(1);
         if !pause.is_zero() {
@@ -382,15 +442,14 @@ fn record(a: RecordArgs) -> Result<()> {
         }
     }
     bar.finish();
-    let r = cam.total_report();
     println!(
         "recorded {} pairs into {} (frames dropped: left {}, right {}; reopened: left {}, right {})",
         rec.count(),
         a.out.display(),
-        r.left.dropped,
-        r.right.dropped,
-        r.left.reopened,
-        r.right.reopened
+        total.0.dropped,
+        total.1.dropped,
+        total.0.reopened,
+        total.1.reopened
     );
     Ok(())
 }
@@ -398,8 +457,11 @@ fn record(a: RecordArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::app::hardware::v4l2_settings;
     use clap::Parser;
-    use drivers::camera::{FormatInfo, SizeInfo};
+    use drivers::camera::{
+        ExposureSetting, FocusSetting, FormatInfo, GainSetting, Settle, SizeInfo, UsbIdentity,
+    };
 
     #[derive(Debug, Parser)]
     struct Cli {
@@ -438,17 +500,46 @@ mod tests {
             "--out",
             "x",
         ]);
-        let (l, r, p) = configs(&a).unwrap();
+        let c = section(&a).unwrap();
+        let (l, p) = v4l2_settings(&c, &c.left_device).unwrap();
+        let (r, _) = v4l2_settings(&c, &c.right_device).unwrap();
         assert_eq!(l.device, PathBuf::from("/dev/video0"));
         assert_eq!(r.device, PathBuf::from("/dev/video2"));
         assert_eq!(
             (l.format, l.width, l.height, l.fps),
             (PixelFormat::Yuyv, 1280, 720, Some(15))
         );
-        assert_eq!(r.exposure, Some(Duration::from_millis(8)));
-        assert_eq!(r.gain, Some(40));
+        assert_eq!(
+            r.controls.exposure,
+            ExposureSetting::Manual(Duration::from_millis(8))
+        );
+        assert_eq!(r.controls.gain, GainSetting::Fixed(40));
+        assert_eq!(r.controls.focus, FocusSetting::Hold);
         assert_eq!(p.max_skew, Duration::from_millis(20));
         assert_eq!(p.frame_timeout, Duration::from_secs(2));
+        assert_eq!(p.settle, Settle::Off, "manual exposure needs no settling");
+        assert!(p.reopen_delay * p.max_reopen_attempts >= Duration::from_secs(10));
+    }
+
+    #[test]
+    fn auto_exposure_focus_and_side_by_side_options() {
+        let a = stereo(&[
+            "capture", "--device", "/dev/video4", "--size", "2560x720", "--focus", "45",
+            "--power-line-hz", "50", "--settle-frames", "12", "--out", "x",
+        ]);
+        let c = section(&a).unwrap();
+        assert_eq!(c.layout, "side-by-side");
+        let (d, p) = v4l2_settings(&c, &c.device).unwrap();
+        assert_eq!(d.device, PathBuf::from("/dev/video4"));
+        assert_eq!(d.width, 2560);
+        assert_eq!(d.controls.exposure, ExposureSetting::Auto);
+        assert_eq!(d.controls.focus, FocusSetting::Fixed(45));
+        assert_eq!(d.controls.power_line_hz, Some(50));
+        assert_eq!(d.controls.gain, GainSetting::Default);
+        assert_eq!(p.settle, Settle::Frames(12));
+        let a = stereo(&["capture", "--left", "a", "--right", "b", "--out", "x"]);
+        let (_, p) = v4l2_settings(&section(&a).unwrap(), "a").unwrap();
+        assert_eq!(p.settle, Settle::auto_exposure());
     }
 
     #[test]
@@ -459,13 +550,15 @@ mod tests {
         let with = |extra: &[&str]| {
             let mut v = base.to_vec();
             v.extend_from_slice(extra);
-            configs(&stereo(&v)).map(|_| ()).unwrap_err().to_string()
+            section(&stereo(&v)).map(|_| ()).unwrap_err().to_string()
         };
         assert!(with(&["--format", "h264"]).contains("h264"));
         assert!(with(&["--size", "640"]).contains("640"));
         assert!(with(&["--exposure-ms", "NaN"]).contains("exposure"));
         assert!(with(&["--max-skew-ms=-1"]).contains("max-skew-ms"));
         assert!(with(&["--timeout-ms", "0"]).contains("timeout-ms"));
+        assert!(with(&["--focus", "auto"]).contains("--focus"));
+        assert!(with(&["--power-line-hz", "55"]).contains("55"));
     }
 
     #[test]
@@ -478,6 +571,16 @@ mod tests {
         CameraInfo {
             path: PathBuf::from(path),
             by_id: vec![PathBuf::from(format!("/dev/v4l/by-id/usb-Cam-{path}"))],
+            by_path: vec![PathBuf::from(format!(
+                "/dev/v4l/by-path/pci-0000:00:14.0-usb-0:{}:1.0-video-index0",
+                &bus[bus.len() - 1..]
+            ))],
+            usb: Some(UsbIdentity {
+                vendor_id: "32e4".into(),
+                product_id: "9750".into(),
+                serial: None,
+                port: format!("1-{}", &bus[bus.len() - 1..]),
+            }),
             driver: "uvcvideo".into(),
             card: "HD Webcam".into(),
             bus: bus.into(),
@@ -528,5 +631,12 @@ mod tests {
             "{t}"
         );
         assert!(!t.contains("/dev/video1 and"), "{t}");
+        assert!(t.contains("by-path: /dev/v4l/by-path/pci-0000:00:14.0-usb-0:2:1.0"), "{t}");
+        assert!(t.contains("rig identity: \"usb:1-2\" (no serial number)"), "{t}");
+        assert!(
+            t.contains("note: /dev/video0 and /dev/video2 are the same model")
+                && t.contains("cannot be told apart by id"),
+            "{t}"
+        );
     }
 }

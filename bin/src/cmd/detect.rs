@@ -48,7 +48,8 @@ pub struct DetectArgs {
     /// Write a colour PNG with the detections drawn (OUT-0.png, OUT-1.png, ... for several images).
     #[arg(long, value_name = "OUT.png")]
     pub draw: Option<PathBuf>,
-    /// Image files (PNG or JPEG; colour is converted to grey).
+    /// Image files (PNG or JPEG; colour is converted to grey; JPEGs go through the cameras'
+    /// MJPEG decoder, so frames without Huffman tables work).
     #[arg(required = true, value_name = "IMAGE")]
     pub images: Vec<PathBuf>,
 }
@@ -190,9 +191,10 @@ pub fn run(args: DetectArgs) -> Result<()> {
     let mut tracker = Tracker::from_args(&args)?;
     let mut report = Vec::with_capacity(args.images.len());
     for (i, path) in args.images.iter().enumerate() {
-        let img = image::open(path)
-            .with_context(|| format!("cannot read image {}", path.display()))?
-            .to_luma8();
+        // The one JPEG path of hips (the cameras' MJPEG decoder): JPEGs without Huffman
+        // tables, with trailing bytes, decoded to luma only.
+        let img = drivers::camera::read_luma_file(path)
+            .with_context(|| format!("cannot read image {}", path.display()))?;
         let (dets, notes) = tracker
             .detect(&img, args.id)
             .with_context(|| format!("detection failed in {}", path.display()))?;

@@ -70,6 +70,7 @@ fn observations_of(dir: &std::path::Path) -> Result<Option<Vec<Observation>>> {
         return Ok(None);
     }
     let records = read_dataset(&path)?;
+    hips::dataset::single_focus(&records, &path)?;
     let v: Vec<Observation> = records
         .into_iter()
         .filter(|r| r.phase == Phase::Preplan)

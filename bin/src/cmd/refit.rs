@@ -97,6 +97,8 @@ pub fn run(args: Args) -> Result<()> {
     }
     let path = args.data.join(DATASET_FILE);
     let records = read_dataset(&path)?;
+    // Samples taken at different focus values cannot share one model.
+    hips::dataset::single_focus(&records, &path)?;
     let mut samples: [Vec<Sample>; 2] = [Vec::new(), Vec::new()];
     let mut used = 0;
     for r in &records {

@@ -139,12 +139,35 @@ pub enum CameraDriver {
     Replay,
 }
 
+/// The rig's focus setting: `"hold"` (autofocus off, the focus kept where the camera holds
+/// it at open), `"leave"` (no lock), or a `focus_absolute` value (device units).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum FocusField {
+    /// `"hold"` or `"leave"`.
+    Word(String),
+    /// A fixed `focus_absolute` value.
+    Value(i64),
+}
+
+impl Default for FocusField {
+    fn default() -> Self {
+        FocusField::Word("hold".into())
+    }
+}
+
 /// The stereo cameras.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraSection {
     /// `mock`, `v4l2` or `replay`.
     pub driver: CameraDriver,
+    /// `separate` (two cameras, `left_device` and `right_device`) or `side-by-side` (one
+    /// device, `device`, whose frame holds the left and right images side by side; `width` is
+    /// the whole frame's, each camera's image is half of it).
+    pub layout: String,
+    /// The device of a side-by-side module.
+    pub device: String,
     /// Nominal model of the left camera (`.cahvor`/`.cahvore`), relative to the rig file.
     pub left_model: String,
     /// Nominal model of the right camera.
@@ -163,10 +186,31 @@ pub struct CameraSection {
     pub height: u32,
     /// Frame rate (frames/s).
     pub fps: u32,
-    /// Manual exposure in the device's units (100 µs for UVC); 0 leaves auto exposure.
+    /// Manual exposure in the device's units (100 µs for UVC); 0 = auto exposure, explicitly
+    /// switched on at open (and waited for to settle before the first sample).
     pub exposure: i64,
-    /// Manual gain in the device's units; negative leaves it.
+    /// Manual gain in the device's units; negative = automatic gain where the camera has it,
+    /// else the device's default gain (restored at open, never left from a previous run).
     pub gain: i64,
+    /// Focus: `"hold"` (autofocus off, kept where it is at open), `"leave"`, or a value.
+    pub focus: FocusField,
+    /// Mains frequency for the cameras' anti-flicker filter: 50 or 60 (0 = off); left out,
+    /// the cameras keep theirs.
+    pub power_line_hz: Option<u32>,
+    /// Time from the end of a frame's exposure until it is in the host's buffers (ms); sets
+    /// the freshness margin. Check it with the LED test of docs/cameras.md.
+    pub latency_ms: u64,
+    /// Under auto exposure, frames to skip before the first sample; 0 = wait until the
+    /// brightness has settled.
+    pub settle_frames: u32,
+    /// How long a vanished or stalled camera is given to come back (ms, at least 10000).
+    pub replug_timeout_ms: u64,
+    /// The left camera's identity, checked at open: `serial:SERIAL` or `usb:PORT` (the USB
+    /// port path, e.g. `usb:1-2.3`), as `hips camera list` shows them; empty = not checked.
+    /// For a side-by-side module, the module's.
+    pub left_identity: String,
+    /// The right camera's identity.
+    pub right_identity: String,
     /// Largest timestamp difference within a pair (ms).
     pub max_skew_ms: u64,
     /// A camera that delivers no frame for this long is an error (ms).
@@ -179,6 +223,8 @@ impl Default for CameraSection {
     fn default() -> Self {
         Self {
             driver: CameraDriver::Mock,
+            layout: "separate".into(),
+            device: String::new(),
             left_model: "../models/paper-left.cahvor".into(),
             right_model: "../models/paper-right.cahvor".into(),
             model_unit_mm: 1000.0,
@@ -190,6 +236,13 @@ impl Default for CameraSection {
             fps: 30,
             exposure: 0,
             gain: -1,
+            focus: FocusField::default(),
+            power_line_hz: None,
+            latency_ms: 100,
+            settle_frames: 0,
+            replug_timeout_ms: 12_000,
+            left_identity: String::new(),
+            right_identity: String::new(),
             max_skew_ms: 20,
             timeout_ms: 2000,
             replay_dir: String::new(),
@@ -347,6 +400,21 @@ impl Default for MockSection {
             image_noise: 2.0,
             oracle: false,
         }
+    }
+}
+
+/// A rig identity field (`serial:SERIAL` or `usb:PORT`) as the driver checks it.
+pub fn identity_of(field: &str) -> Option<drivers::camera::ExpectedIdentity> {
+    use drivers::camera::ExpectedIdentity;
+    let (kind, value) = field.split_once(':')?;
+    let value = value.trim();
+    if value.is_empty() {
+        return None;
+    }
+    match kind.trim() {
+        "serial" => Some(ExpectedIdentity::Serial(value.into())),
+        "usb" => Some(ExpectedIdentity::UsbPort(value.into())),
+        _ => None,
     }
 }
 

@@ -168,6 +168,66 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
     c.range("cameras.fps", cam.fps as f64, 1.0, 1000.0)?;
     c.range("cameras.max_skew_ms", cam.max_skew_ms as f64, 0.0, 10_000.0)?;
     c.range("cameras.timeout_ms", cam.timeout_ms as f64, 10.0, 600_000.0)?;
+    c.one_of("cameras.layout", &cam.layout, &["separate", "side-by-side"])?;
+    if let super::FocusField::Word(w) = &cam.focus {
+        c.one_of("cameras.focus", w, &["hold", "leave"])?;
+    }
+    if let Some(hz) = cam.power_line_hz {
+        if ![0, 50, 60].contains(&hz) {
+            return Err(c.err("cameras.power_line_hz", hz, "must be 50, 60 or 0 (off)"));
+        }
+    }
+    c.range("cameras.latency_ms", cam.latency_ms as f64, 0.0, 10_000.0)?;
+    c.range("cameras.settle_frames", cam.settle_frames as f64, 0.0, 10_000.0)?;
+    c.range(
+        "cameras.replug_timeout_ms",
+        cam.replug_timeout_ms as f64,
+        10_000.0,
+        600_000.0,
+    )?;
+    for (field, v) in [
+        ("cameras.left_identity", &cam.left_identity),
+        ("cameras.right_identity", &cam.right_identity),
+    ] {
+        if !v.is_empty() && super::identity_of(v).is_none() {
+            return Err(c.err(
+                field,
+                format!("{v:?}"),
+                "must be serial:SERIAL or usb:PORT (e.g. usb:1-2.3), as `hips camera list` shows",
+            ));
+        }
+    }
+    if cam.driver == CameraDriver::V4l2 {
+        if cam.layout == "side-by-side" {
+            if cam.device.trim().is_empty() {
+                return Err(c.err(
+                    "cameras.device",
+                    "\"\"",
+                    "a side-by-side module needs its device",
+                ));
+            }
+            if cam.width % 2 != 0 {
+                return Err(c.err(
+                    "cameras.width",
+                    cam.width,
+                    "a side-by-side frame must have an even width (each camera gets half)",
+                ));
+            }
+        } else if cam.left_device == cam.right_device {
+            return Err(c.err(
+                "cameras.right_device",
+                format!("{:?}", cam.right_device),
+                "is the left device too; a one-device stereo module is layout = \"side-by-side\"",
+            ));
+        }
+        if !cam.left_identity.is_empty() && cam.left_identity == cam.right_identity {
+            return Err(c.err(
+                "cameras.right_identity",
+                format!("{:?}", cam.right_identity),
+                "is the left camera's identity too",
+            ));
+        }
+    }
     if cam.driver == CameraDriver::Replay && cam.replay_dir.trim().is_empty() {
         return Err(c.err(
             "cameras.replay_dir",
@@ -315,6 +375,42 @@ mod tests {
             "{s}"
         );
         assert!(s.contains("linear, constant, exponential"), "{s}");
+    }
+
+    #[test]
+    fn camera_layout_focus_and_identity_are_checked() {
+        let err = |cams: &str| {
+            parse(&format!("[cameras]\ndriver = \"v4l2\"\n{cams}"), "r.toml")
+                .unwrap_err()
+                .to_string()
+        };
+        let e = err("layout = \"side-by-side\"\n");
+        assert!(e.contains("cameras.device"), "{e}");
+        let e = err("layout = \"side-by-side\"\ndevice = \"/dev/video0\"\nwidth = 1281\n");
+        assert!(e.contains("cameras.width") && e.contains("even"), "{e}");
+        let e = err("left_device = \"/dev/video0\"\nright_device = \"/dev/video0\"\n");
+        assert!(e.contains("cameras.right_device") && e.contains("side-by-side"), "{e}");
+        let e = err("focus = \"auto\"\n");
+        assert!(e.contains("cameras.focus") && e.contains("hold, leave"), "{e}");
+        let e = err("left_identity = \"1-2\"\n");
+        assert!(e.contains("cameras.left_identity") && e.contains("usb:PORT"), "{e}");
+        let e = err("left_identity = \"usb:1-2\"\nright_identity = \"usb:1-2\"\n");
+        assert!(e.contains("cameras.right_identity"), "{e}");
+        let e = err("power_line_hz = 55\n");
+        assert!(e.contains("cameras.power_line_hz"), "{e}");
+        let e = err("replug_timeout_ms = 2500\n");
+        assert!(e.contains("cameras.replug_timeout_ms"), "{e}");
+        let ok = parse(
+            "[cameras]\ndriver = \"v4l2\"\nfocus = 35\nleft_identity = \"serial:AB12\"\n\
+             right_identity = \"usb:1-3.2\"\npower_line_hz = 60\n",
+            "r.toml",
+        )
+        .unwrap();
+        assert_eq!(ok.cameras.focus, super::super::FocusField::Value(35));
+        assert_eq!(
+            super::super::identity_of(&ok.cameras.right_identity),
+            Some(drivers::camera::ExpectedIdentity::UsbPort("1-3.2".into()))
+        );
     }
 
     #[test]

@@ -1,12 +1,13 @@
-//! What to ask of one V4L2 camera: device, pixel format, size, frame rate, exposure, gain.
+//! What to ask of one V4L2 camera: device, pixel format, size, frame rate, the calibration
+//! controls (focus, exposure, gain, …), its latency and its expected identity.
 
 use std::path::PathBuf;
 use std::time::Duration;
 
-use super::PixelFormat;
+use super::{ControlSettings, ExposureSetting, PixelFormat};
 use crate::DriverError;
 
-/// Settings for opening one camera. Exposure and gain left `None` stay as the device has them.
+/// Settings for opening one camera.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraConfig {
     /// Device node: `/dev/videoN`, or better a stable `/dev/v4l/by-id/…-video-index0` link.
@@ -19,16 +20,21 @@ pub struct CameraConfig {
     pub height: u32,
     /// Frame rate (frames per second); `None` keeps the device's default.
     pub fps: Option<u32>,
-    /// Manual exposure time; `None` leaves exposure as it is (often automatic).
-    pub exposure: Option<Duration>,
-    /// Analogue gain in the device's units; `None` leaves it as it is.
-    pub gain: Option<i64>,
+    /// Focus, exposure, gain, white balance and anti-flicker ([`super::apply_calibration_controls`]).
+    pub controls: ControlSettings,
+    /// Time from the end of a frame's exposure until the frame is in the host's buffers
+    /// (sensor readout, JPEG encoding, USB transfer, driver). With the exposure it sets how
+    /// many frames after a request may still have been exposed before it.
+    pub latency: Duration,
+    /// The USB serial number or port path the device must have (`None`: not checked).
+    pub identity: Option<super::ExpectedIdentity>,
     /// Memory-mapped buffers to request from the driver (2..=32).
     pub buffers: u32,
 }
 
 impl CameraConfig {
-    /// MJPEG 640x480 at the device's default rate, exposure and gain unchanged, 4 buffers.
+    /// MJPEG 640x480 at the device's default rate, default controls (focus held, auto
+    /// exposure, default gain), 100 ms latency, 4 buffers.
     pub fn new(device: impl Into<PathBuf>) -> Self {
         CameraConfig {
             device: device.into(),
@@ -36,8 +42,9 @@ impl CameraConfig {
             width: 640,
             height: 480,
             fps: None,
-            exposure: None,
-            gain: None,
+            controls: ControlSettings::default(),
+            latency: Duration::from_millis(DEFAULT_LATENCY_MS),
+            identity: None,
             buffers: 4,
         }
     }
@@ -67,7 +74,7 @@ impl CameraConfig {
         if !(2..=32).contains(&self.buffers) {
             return bad("buffers", format!("{} is outside 2..=32", self.buffers));
         }
-        if let Some(e) = self.exposure {
+        if let ExposureSetting::Manual(e) = self.controls.exposure {
             if e < Duration::from_micros(100) {
                 return bad("exposure", format!("{:?} is below the 0.1 ms V4L2 step", e));
             }
@@ -75,6 +82,11 @@ impl CameraConfig {
         Ok(())
     }
 }
+
+/// Default [`CameraConfig::latency`] (ms): a conservative bound for UVC webcams (readout of
+/// one frame at 30 fps plus encoding and transfer); measure yours with the LED check of
+/// `docs/cameras.md`.
+pub const DEFAULT_LATENCY_MS: u64 = 100;
 
 /// Parse `WxH` (e.g. `640x480`) into (width, height) in pixels.
 pub fn parse_size(s: &str) -> Result<(u32, u32), DriverError> {
@@ -147,7 +159,10 @@ mod tests {
         .validate()
         .is_err());
         let short = CameraConfig {
-            exposure: Some(Duration::from_micros(10)),
+            controls: ControlSettings {
+                exposure: ExposureSetting::Manual(Duration::from_micros(10)),
+                ..ControlSettings::default()
+            },
             ..ok
         };
         assert!(short.validate().is_err());

@@ -1,16 +1,16 @@
-//! Manual exposure and gain through V4L2 controls, addressed by control id.
+//! V4L2 controls addressed by id: their ids, ranges and units, and the [`ControlDevice`] trait
+//! the calibration settings ([`super::calibration_controls`]) are written against.
 //!
-//! UVC cameras expose `exposure_auto` (a menu; 1 = manual), `exposure_absolute` (in units of
-//! 100 µs) and `gain` (device units). HIPS wants fixed exposure and gain so both cameras keep a
-//! constant frame rate and brightness while samples are taken; `exposure_auto_priority` is
-//! switched off where present so the camera may not lower its frame rate.
+//! UVC cameras expose `exposure_auto` (a menu; 1 = manual, 3 = aperture priority, i.e. auto),
+//! `exposure_absolute` (in units of 100 µs), `gain` (device units), `focus_auto` and
+//! `focus_absolute` (device units), `white_balance_temperature_auto` and
+//! `power_line_frequency` (a menu: 0 off, 1 50 Hz, 2 60 Hz).
 
 use std::time::Duration;
 
 use v4l::control::{Control, Value};
 use v4l::Device;
 
-use super::hint_for_os_error;
 use crate::DriverError;
 
 /// V4L2 control id of `gain` (`V4L2_CID_GAIN`).
@@ -23,6 +23,23 @@ pub const CID_EXPOSURE_ABSOLUTE: u32 = 0x009a_0902;
 pub const CID_EXPOSURE_AUTO_PRIORITY: u32 = 0x009a_0903;
 /// `exposure_auto` menu value for manual exposure (`V4L2_EXPOSURE_MANUAL`).
 pub const EXPOSURE_MANUAL: i64 = 1;
+/// `exposure_auto` menu value for automatic exposure (`V4L2_EXPOSURE_AUTO`).
+pub const EXPOSURE_AUTO: i64 = 0;
+/// `exposure_auto` menu value for aperture priority (`V4L2_EXPOSURE_APERTURE_PRIORITY`), the
+/// automatic mode UVC cameras offer.
+pub const EXPOSURE_APERTURE_PRIORITY: i64 = 3;
+/// V4L2 control id of `focus_absolute` (`V4L2_CID_FOCUS_ABSOLUTE`, device units).
+pub const CID_FOCUS_ABSOLUTE: u32 = 0x009a_090a;
+/// V4L2 control id of `focus_auto` (`V4L2_CID_FOCUS_AUTO`, continuous autofocus).
+pub const CID_FOCUS_AUTO: u32 = 0x009a_090c;
+/// V4L2 control id of `white_balance_temperature_auto` (`V4L2_CID_AUTO_WHITE_BALANCE`).
+pub const CID_AUTO_WHITE_BALANCE: u32 = 0x0098_090c;
+/// V4L2 control id of `white_balance_temperature` (`V4L2_CID_WHITE_BALANCE_TEMPERATURE`, K).
+pub const CID_WHITE_BALANCE_TEMPERATURE: u32 = 0x0098_091a;
+/// V4L2 control id of `power_line_frequency` (`V4L2_CID_POWER_LINE_FREQUENCY`, a menu).
+pub const CID_POWER_LINE_FREQUENCY: u32 = 0x0098_0918;
+/// V4L2 control id of `gain_automatic` (`V4L2_CID_AUTOGAIN`).
+pub const CID_AUTOGAIN: u32 = 0x0098_0912;
 
 /// `V4L2_CTRL_FLAG_DISABLED`.
 const FLAG_DISABLED: u32 = 0x0001;
@@ -62,45 +79,75 @@ pub fn exposure_from_device_units(units: i64) -> Duration {
     Duration::from_micros(units.max(0) as u64 * 100)
 }
 
-/// The range of control `id`, `None` when the device has no such control (or it is disabled).
-pub fn query_control(dev: &Device, id: u32) -> std::io::Result<Option<ControlRange>> {
-    // SAFETY: an all-zero v4l2_query_ext_ctrl is a valid argument; the kernel fills it.
-    let mut q: v4l::v4l_sys::v4l2_query_ext_ctrl = unsafe { std::mem::zeroed() };
-    q.id = id;
-    // SAFETY: `q` is a live, writable v4l2_query_ext_ctrl, the type VIDIOC_QUERY_EXT_CTRL takes.
-    let r = unsafe {
-        v4l::v4l2::ioctl(
-            dev.handle().fd(),
-            v4l::v4l2::vidioc::VIDIOC_QUERY_EXT_CTRL,
-            &mut q as *mut _ as *mut std::os::raw::c_void,
-        )
-    };
-    match r {
-        Ok(()) if q.id == id && q.flags & FLAG_DISABLED == 0 => Ok(Some(ControlRange {
-            min: q.minimum,
-            max: q.maximum,
-            step: q.step.max(1),
-            default: q.default_value,
-        })),
-        Ok(()) => Ok(None),
-        Err(e) if e.raw_os_error() == Some(libc::EINVAL) => Ok(None),
-        Err(e) => Err(e),
-    }
+/// One control as the device describes it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ControlInfo {
+    /// Its range and default.
+    pub range: ControlRange,
+    /// Whether it can only be read (`V4L2_CTRL_FLAG_READ_ONLY`).
+    pub read_only: bool,
 }
 
-fn read_only(dev: &Device, id: u32) -> bool {
-    // SAFETY: as in `query_control`.
-    let mut q: v4l::v4l_sys::v4l2_query_ext_ctrl = unsafe { std::mem::zeroed() };
-    q.id = id;
-    // SAFETY: as in `query_control`.
-    let r = unsafe {
-        v4l::v4l2::ioctl(
-            dev.handle().fd(),
-            v4l::v4l2::vidioc::VIDIOC_QUERY_EXT_CTRL,
-            &mut q as *mut _ as *mut std::os::raw::c_void,
-        )
-    };
-    r.is_ok() && q.flags & FLAG_READ_ONLY != 0
+/// The controls of one camera, addressed by V4L2 control id. Implemented for a V4L2 device
+/// ([`V4l2Controls`]) and by the scripted devices of the tests, so the settings logic of
+/// [`super::calibration_controls`] is tested without a camera.
+pub trait ControlDevice {
+    /// The control `id`, `None` when the device has no such control (or it is disabled).
+    fn query(&self, id: u32) -> std::io::Result<Option<ControlInfo>>;
+    /// The present value of control `id`.
+    fn get(&self, id: u32) -> std::io::Result<i64>;
+    /// Set control `id` to `value`.
+    fn set(&mut self, id: u32, value: i64) -> std::io::Result<()>;
+}
+
+/// A V4L2 device's controls.
+pub struct V4l2Controls<'a>(pub &'a Device);
+
+impl ControlDevice for V4l2Controls<'_> {
+    fn query(&self, id: u32) -> std::io::Result<Option<ControlInfo>> {
+        // SAFETY: an all-zero v4l2_query_ext_ctrl is a valid argument; the kernel fills it.
+        let mut q: v4l::v4l_sys::v4l2_query_ext_ctrl = unsafe { std::mem::zeroed() };
+        q.id = id;
+        // SAFETY: `q` is a live, writable v4l2_query_ext_ctrl, the type VIDIOC_QUERY_EXT_CTRL takes.
+        let r = unsafe {
+            v4l::v4l2::ioctl(
+                self.0.handle().fd(),
+                v4l::v4l2::vidioc::VIDIOC_QUERY_EXT_CTRL,
+                &mut q as *mut _ as *mut std::os::raw::c_void,
+            )
+        };
+        match r {
+            Ok(()) if q.id == id && q.flags & FLAG_DISABLED == 0 => Ok(Some(ControlInfo {
+                range: ControlRange {
+                    min: q.minimum,
+                    max: q.maximum,
+                    step: q.step.max(1),
+                    default: q.default_value,
+                },
+                read_only: q.flags & FLAG_READ_ONLY != 0,
+            })),
+            Ok(()) => Ok(None),
+            Err(e) if e.raw_os_error() == Some(libc::EINVAL) => Ok(None),
+            Err(e) => Err(e),
+        }
+    }
+
+    fn get(&self, id: u32) -> std::io::Result<i64> {
+        match self.0.control(id)?.value {
+            Value::Integer(v) => Ok(v),
+            Value::Boolean(b) => Ok(i64::from(b)),
+            other => Err(std::io::Error::other(format!(
+                "unexpected control value {other:?}"
+            ))),
+        }
+    }
+
+    fn set(&mut self, id: u32, value: i64) -> std::io::Result<()> {
+        self.0.set_control(Control {
+            id,
+            value: Value::Integer(value),
+        })
+    }
 }
 
 /// Check `value` against a control's range, naming the control on failure.
@@ -122,130 +169,13 @@ pub fn check_range(
     Ok(())
 }
 
-fn missing(device: &str, control: &str, id: u32, hint: &str) -> DriverError {
+pub(super) fn missing(device: &str, control: &str, id: u32, hint: &str) -> DriverError {
     DriverError::CameraControlMissing {
         device: device.into(),
         control: control.into(),
         id,
         hint: hint.into(),
     }
-}
-
-fn set(dev: &Device, device: &str, control: &str, id: u32, value: i64) -> Result<(), DriverError> {
-    dev.set_control(Control {
-        id,
-        value: Value::Integer(value),
-    })
-    .map_err(|e| DriverError::CameraIo {
-        device: device.into(),
-        what: format!("set {control} = {value}"),
-        hint: hint_for_os_error(e.raw_os_error(), "set control"),
-        os_error: e,
-    })
-}
-
-fn get(dev: &Device, device: &str, control: &str, id: u32) -> Result<i64, DriverError> {
-    match dev.control(id) {
-        Ok(Control {
-            value: Value::Integer(v),
-            ..
-        }) => Ok(v),
-        Ok(Control {
-            value: Value::Boolean(b),
-            ..
-        }) => Ok(b as i64),
-        Ok(other) => Err(DriverError::CameraFormat {
-            device: device.into(),
-            what: format!("{control} has an unexpected value {:?}", other.value),
-            hint: String::new(),
-        }),
-        Err(e) => Err(DriverError::CameraIo {
-            device: device.into(),
-            what: format!("read {control}"),
-            hint: hint_for_os_error(e.raw_os_error(), "read control"),
-            os_error: e,
-        }),
-    }
-}
-
-fn query(
-    dev: &Device,
-    device: &str,
-    control: &str,
-    id: u32,
-) -> Result<Option<ControlRange>, DriverError> {
-    query_control(dev, id).map_err(|e| DriverError::CameraIo {
-        device: device.into(),
-        what: format!("query control {control}"),
-        hint: hint_for_os_error(e.raw_os_error(), "query control"),
-        os_error: e,
-    })
-}
-
-/// Switch to manual exposure and set the exposure time; returns the time the device reports
-/// back (exposure_absolute is quantised to 100 µs).
-pub fn set_manual_exposure(
-    dev: &Device,
-    device: &str,
-    exposure: Duration,
-) -> Result<Duration, DriverError> {
-    let units = exposure_to_device_units(exposure)?;
-    let hint = "This camera cannot fix its exposure through V4L2; leave --exposure-ms out \
-                (auto exposure) and keep the lighting constant.";
-    if query(dev, device, "exposure_auto", CID_EXPOSURE_AUTO)?.is_none() {
-        return Err(missing(device, "exposure_auto", CID_EXPOSURE_AUTO, hint));
-    }
-    set(
-        dev,
-        device,
-        "exposure_auto",
-        CID_EXPOSURE_AUTO,
-        EXPOSURE_MANUAL,
-    )?;
-    if query(
-        dev,
-        device,
-        "exposure_auto_priority",
-        CID_EXPOSURE_AUTO_PRIORITY,
-    )?
-    .is_some()
-        && !read_only(dev, CID_EXPOSURE_AUTO_PRIORITY)
-    {
-        set(
-            dev,
-            device,
-            "exposure_auto_priority",
-            CID_EXPOSURE_AUTO_PRIORITY,
-            0,
-        )?;
-    }
-    let range = query(dev, device, "exposure_absolute", CID_EXPOSURE_ABSOLUTE)?
-        .ok_or_else(|| missing(device, "exposure_absolute", CID_EXPOSURE_ABSOLUTE, hint))?;
-    check_range(device, "exposure_absolute (100 µs units)", units, &range)?;
-    set(
-        dev,
-        device,
-        "exposure_absolute",
-        CID_EXPOSURE_ABSOLUTE,
-        units,
-    )?;
-    let back = get(dev, device, "exposure_absolute", CID_EXPOSURE_ABSOLUTE)?;
-    Ok(exposure_from_device_units(back))
-}
-
-/// Set the analogue gain (device units); returns the value the device reports back.
-pub fn set_gain(dev: &Device, device: &str, gain: i64) -> Result<i64, DriverError> {
-    let range = query(dev, device, "gain", CID_GAIN)?.ok_or_else(|| {
-        missing(
-            device,
-            "gain",
-            CID_GAIN,
-            "This camera has no gain control; leave --gain out.",
-        )
-    })?;
-    check_range(device, "gain", gain, &range)?;
-    set(dev, device, "gain", CID_GAIN, gain)?;
-    get(dev, device, "gain", CID_GAIN)
 }
 
 #[cfg(test)]

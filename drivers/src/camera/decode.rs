@@ -4,8 +4,9 @@
 //! short, a camera unplugged mid-frame) is an error naming the device and the frame, never a
 //! panic or a silently shortened image.
 
-use image::{GrayImage, ImageFormat};
+use image::GrayImage;
 
+use super::jpeg::decode_jpeg_luma;
 use super::PixelFormat;
 use crate::DriverError;
 
@@ -88,28 +89,10 @@ fn decode_packed(raw: &RawImage) -> Result<GrayImage, String> {
         .ok_or_else(|| format!("internal: {w}x{h} pixel count mismatch"))
 }
 
-/// One JPEG per frame. A frame must start with SOI and end with EOI (optionally followed by
-/// zero padding, which some UVC cameras add); anything else is a truncated transfer.
+/// One JPEG per frame, through the one JPEG path ([`super::jpeg`]): standard Huffman tables
+/// inserted when the frame has none, bytes after EOI dropped, luma only.
 fn decode_mjpeg(raw: &RawImage) -> Result<GrayImage, String> {
-    let data = &raw.data;
-    if data.len() < 4 || data[0] != 0xFF || data[1] != 0xD8 {
-        return Err(format!(
-            "not a JPEG frame ({} bytes, no start-of-image marker)",
-            data.len()
-        ));
-    }
-    let end = data
-        .iter()
-        .rposition(|&b| b != 0)
-        .ok_or_else(|| "MJPEG frame is all zeros".to_string())?;
-    if end < 1 || data[end - 1] != 0xFF || data[end] != 0xD9 {
-        return Err(format!(
-            "truncated MJPEG frame: {} bytes without an end-of-image marker",
-            data.len()
-        ));
-    }
-    let image = image::load_from_memory_with_format(&data[..=end], ImageFormat::Jpeg)
-        .map_err(|e| format!("corrupt MJPEG frame: {e}"))?;
+    let image = decode_jpeg_luma(&raw.data).map_err(|e| format!("MJPEG frame: {e}"))?;
     if image.width() != raw.width || image.height() != raw.height {
         return Err(format!(
             "MJPEG frame is {}x{}, the device was set to {}x{}",
@@ -119,7 +102,7 @@ fn decode_mjpeg(raw: &RawImage) -> Result<GrayImage, String> {
             raw.height
         ));
     }
-    Ok(image.to_luma8())
+    Ok(image)
 }
 
 #[cfg(test)]
@@ -238,7 +221,7 @@ mod tests {
         let e = raw(PixelFormat::Mjpeg, 32, 24, 0, cut)
             .decode("cam", 3)
             .unwrap_err();
-        assert!(e.to_string().contains("truncated MJPEG"), "{e}");
+        assert!(e.to_string().contains("truncated"), "{e}");
         let e = raw(PixelFormat::Mjpeg, 64, 48, 0, jpeg)
             .decode("cam", 3)
             .unwrap_err();

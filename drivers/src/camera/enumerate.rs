@@ -8,7 +8,7 @@ use v4l::framesize::FrameSizeEnum;
 use v4l::video::Capture;
 use v4l::Device;
 
-use super::{hint_for_os_error, PixelFormat};
+use super::{hint_for_os_error, usb_identity, PixelFormat, UsbIdentity};
 
 /// One frame size of a format, with its frame rates.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -44,8 +44,13 @@ pub struct FormatInfo {
 pub struct CameraInfo {
     /// The node, e.g. `/dev/video0`.
     pub path: PathBuf,
-    /// Stable links to it under `/dev/v4l/by-id/` (use these for --left/--right).
+    /// Links to it under `/dev/v4l/by-id/` (stable per camera model and serial number).
     pub by_id: Vec<PathBuf>,
+    /// Links to it under `/dev/v4l/by-path/` (stable per USB port: the way to tell apart two
+    /// identical cameras without serial numbers).
+    pub by_path: Vec<PathBuf>,
+    /// The USB vendor/product, serial number and port path, when it is a USB camera.
+    pub usb: Option<UsbIdentity>,
     /// Driver name (e.g. `uvcvideo`).
     pub driver: String,
     /// Card (product) name.
@@ -162,6 +167,8 @@ pub fn describe(path: &Path) -> CameraInfo {
     let mut info = CameraInfo {
         path: path.to_path_buf(),
         by_id: links_to(path, Path::new("/dev/v4l/by-id")),
+        by_path: links_to(path, Path::new("/dev/v4l/by-path")),
+        usb: usb_identity(path, Path::new("/sys")),
         driver: String::new(),
         card: String::new(),
         bus: String::new(),
@@ -217,6 +224,23 @@ pub fn usb_controller(bus: &str) -> Option<&str> {
     let rest = bus.strip_prefix("usb-")?;
     let (controller, _port) = rest.rsplit_once('-')?;
     (!controller.is_empty()).then_some(controller)
+}
+
+/// Pairs of capture nodes (indices into `cams`) that cannot be told apart by id: the same
+/// USB vendor and product and no (or equal) serial numbers. Their by-id links collide, so a
+/// rig must name them by path (`/dev/v4l/by-path/…`) and record their USB port.
+pub fn indistinguishable_pairs(cams: &[CameraInfo]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    for (i, a) in cams.iter().enumerate() {
+        for (j, b) in cams.iter().enumerate().skip(i + 1) {
+            if let (true, true, Some(x), Some(y)) = (a.capture, b.capture, &a.usb, &b.usb) {
+                if x.indistinguishable_from(y) && x.port != y.port {
+                    out.push((i, j));
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Every `/dev/videoN` of this machine, described. Empty when there is none.
@@ -275,6 +299,30 @@ mod tests {
         assert!(!info.capture);
         let e = info.error.unwrap();
         assert!(e.contains("open") && e.contains("by-id"), "{e}");
+    }
+
+    fn usb_cam(port: &str, serial: Option<&str>, capture: bool) -> CameraInfo {
+        let mut c = describe(Path::new("/dev/hips-no-such-video7"));
+        c.capture = capture;
+        c.usb = Some(UsbIdentity {
+            vendor_id: "32e4".into(),
+            product_id: "9750".into(),
+            serial: serial.map(String::from),
+            port: port.into(),
+        });
+        c
+    }
+
+    #[test]
+    fn identical_cameras_without_serials_are_found() {
+        let cams = [
+            usb_cam("1-2", None, true),
+            usb_cam("1-2", None, false), // the metadata node of the same camera
+            usb_cam("1-3", None, true),
+            usb_cam("1-4", Some("S1"), true),
+            usb_cam("1-5", Some("S2"), true),
+        ];
+        assert_eq!(indistinguishable_pairs(&cams), vec![(0, 2)]);
     }
 
     #[test]

@@ -1,12 +1,12 @@
-//! Tests of [`super::StereoPair`] on scripted sources: skew, stale buffers, drops, stalls,
-//! unplugs and corrupt frames.
+//! Tests of [`super::StereoPair`] on scripted sources: skew, stale buffers, freshness by
+//! sequence number, drops, stalls, unplugs, corrupt frames and settling.
 
 use std::time::Duration;
 
 use proptest::prelude::*;
 
 use super::scripted::{frame_at, stream, ScriptClock, ScriptEvent, ScriptedSource};
-use super::{PairingConfig, StereoPair};
+use super::{PairingConfig, Settle, StereoPair};
 use crate::DriverError;
 
 const L: u8 = 1;
@@ -24,6 +24,8 @@ fn config() -> PairingConfig {
         max_reopen_attempts: 3,
         reopen_delay: Duration::ZERO,
         max_corrupt_in_row: 2,
+        reopen_on_stall: false,
+        settle: Settle::Off,
     }
 }
 
@@ -87,17 +89,192 @@ fn stale_buffers_from_before_the_request_are_flushed() {
 
 #[test]
 fn a_frame_timestamped_after_the_request_but_exposed_before_is_stale() {
+    // Frame 0 (timestamp 105 ms) had not arrived at the 100 ms request, but within a margin of
+    // 2 frames (exposure + latency) it may have been exposed before it: frames 0 and 1 are
+    // stale by sequence number although timestamped after the request.
     let clock = ScriptClock::at(ms(100.0));
-    let mut early = frame_at(105.0, 0, L);
-    if let ScriptEvent::Frame { frame, .. } = &mut early {
-        frame.exposure_start = ms(95.0);
-    }
-    let mut left = vec![early];
-    left.extend(stream(138.0, 33.3, 1, 3, L));
-    let mut cam = pair(&clock, left, stream(140.0, 33.3, 0, 3, R));
+    let left = ScriptedSource::new("/dev/left", &clock, stream(105.0, 33.3, 0, 5, L)).with_margin(2);
+    let right = ScriptedSource::new("/dev/right", &clock, stream(171.0, 33.3, 0, 3, R));
+    let mut cam = StereoPair::new(left, right, config()).unwrap();
     let p = cam.capture().unwrap();
-    assert_eq!(p.left.sequence, 1);
-    assert_eq!(cam.last_report().left.stale, 1);
+    assert_eq!(p.left.sequence, 2);
+    assert_eq!(cam.last_report().left.stale, 2);
+    assert_eq!(cam.last_report().right.stale, 0);
+}
+
+#[test]
+fn the_margin_counts_from_the_newest_frame_received_at_the_request() {
+    // At 240 ms frames 0..=4 have arrived (the newest is 4); with a margin of 3 frames the
+    // first fresh one is 8, although 5..=7 are timestamped after the request.
+    let clock = ScriptClock::at(ms(240.0));
+    let left = ScriptedSource::new("/dev/left", &clock, stream(100.0, 33.3, 0, 12, L)).with_margin(3);
+    let right = ScriptedSource::new("/dev/right", &clock, stream(102.0, 33.3, 0, 12, R)).with_margin(3);
+    let mut cam = StereoPair::new(left, right, config()).unwrap();
+    let p = cam.capture().unwrap();
+    assert_eq!((p.left.sequence, p.right.sequence), (8, 8));
+    assert_eq!(cam.last_report().left.stale, 8);
+}
+
+#[test]
+fn a_stalled_camera_is_closed_and_reopened_like_an_unplugged_one() {
+    // The right camera stops (a USB error that never becomes ENODEV); a reopen revives it and
+    // its sequence numbers start again.
+    let clock = ScriptClock::at(ms(0.0));
+    let mut right = vec![frame_at(12.0, 40, R), ScriptEvent::Stall];
+    right.extend(stream(202.0, 33.3, 0, 3, R));
+    let cfg = PairingConfig {
+        reopen_on_stall: true,
+        ..config()
+    };
+    let mut cam = StereoPair::new(
+        ScriptedSource::new("/dev/left", &clock, stream(100.0, 33.3, 0, 8, L)),
+        ScriptedSource::new("/dev/right", &clock, right),
+        cfg,
+    )
+    .unwrap();
+    let p = cam.capture().unwrap();
+    assert_eq!(p.right.sequence, 0, "a frame of the reopened stream");
+    assert!(close(t_ms(p.right.timestamp), 202.0));
+    assert_eq!(cam.last_report().right.reopened, 1);
+    assert_eq!(cam.right().reopen_calls, 1);
+}
+
+#[test]
+fn a_camera_stalled_for_good_is_reported_after_the_reopens() {
+    let clock = ScriptClock::at(ms(0.0));
+    let cfg = PairingConfig {
+        reopen_on_stall: true,
+        ..config()
+    };
+    let mut cam = StereoPair::new(
+        ScriptedSource::new("/dev/left", &clock, stream(10.0, 33.3, 0, 3, L)),
+        ScriptedSource::new("/dev/right", &clock, vec![]),
+        cfg,
+    )
+    .unwrap();
+    let e = cam.capture().unwrap_err();
+    assert!(matches!(&e, DriverError::CameraStalled { device, .. } if device == "/dev/right"), "{e}");
+    assert_eq!(cam.right().reopen_calls, 3);
+}
+
+#[test]
+fn the_default_gives_a_replug_at_least_ten_seconds() {
+    let d = PairingConfig::default();
+    assert!(d.reopen_delay * d.max_reopen_attempts >= Duration::from_secs(10));
+    assert!(d.reopen_on_stall);
+}
+
+/// Frames whose brightness (both pixels) follows `levels`, every 33.3 ms from `start_ms`.
+fn brightness_stream(start_ms: f64, levels: &[u8]) -> Vec<ScriptEvent> {
+    levels
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            let mut e = frame_at(start_ms + 33.3 * i as f64, i as u64, 0);
+            if let ScriptEvent::Frame { frame, .. } = &mut e {
+                frame.raw.data = vec![v, v];
+            }
+            e
+        })
+        .collect()
+}
+
+#[test]
+fn the_first_pair_waits_until_auto_exposure_has_settled() {
+    let clock = ScriptClock::at(ms(0.0));
+    let ramp = [10, 40, 80, 110, 120, 121, 120, 120, 120, 120, 120, 120];
+    let cfg = PairingConfig {
+        settle: Settle::Brightness {
+            tolerance: 1.0,
+            window: 3,
+            max_frames: 50,
+        },
+        ..config()
+    };
+    let mut cam = StereoPair::new(
+        ScriptedSource::new("/dev/left", &clock, brightness_stream(10.0, &ramp)),
+        ScriptedSource::new("/dev/right", &clock, brightness_stream(12.0, &ramp)),
+        cfg,
+    )
+    .unwrap();
+    let p = cam.capture().unwrap();
+    // Settled at frame 6 (frames 4..=6 read 120, 121, 120: a spread of 1): the pair is after it.
+    assert!(p.left.sequence > 6, "{}", p.left.sequence);
+    assert_eq!(p.left.image.as_raw(), &vec![120, 120]);
+    assert_eq!(cam.last_report().left.settling, 7);
+    // The next capture does not settle again.
+    let q = cam.capture().unwrap();
+    assert_eq!(cam.last_report().left.settling, 0);
+    assert!(q.left.sequence > p.left.sequence);
+}
+
+#[test]
+fn settling_by_a_fixed_number_of_frames_and_giving_up_on_flicker() {
+    let clock = ScriptClock::at(ms(0.0));
+    let cfg = PairingConfig {
+        settle: Settle::Frames(4),
+        ..config()
+    };
+    let mut cam = StereoPair::new(
+        ScriptedSource::new("/dev/left", &clock, stream(10.0, 33.3, 0, 12, L)),
+        ScriptedSource::new("/dev/right", &clock, stream(12.0, 33.3, 0, 12, R)),
+        cfg,
+    )
+    .unwrap();
+    let p = cam.capture().unwrap();
+    assert!(p.left.sequence >= 5 && p.right.sequence >= 5);
+    assert_eq!(cam.last_report().right.settling, 5);
+
+    let flicker: Vec<u8> = (0..40).map(|i| if i % 2 == 0 { 90 } else { 130 }).collect();
+    let cfg = PairingConfig {
+        settle: Settle::Brightness {
+            tolerance: 2.0,
+            window: 4,
+            max_frames: 20,
+        },
+        ..config()
+    };
+    let mut cam = StereoPair::new(
+        ScriptedSource::new("/dev/left", &clock, brightness_stream(2000.0, &flicker)),
+        ScriptedSource::new("/dev/right", &clock, brightness_stream(2002.0, &flicker)),
+        cfg,
+    )
+    .unwrap();
+    let e = cam.capture().unwrap_err();
+    assert!(matches!(e, DriverError::CameraNotSettled { frames: 20, .. }), "{e}");
+    assert!(e.to_string().contains("power_line_hz"), "{e}");
+}
+
+#[test]
+fn a_reopen_during_pairing_settles_again_and_pairs_afresh() {
+    let clock = ScriptClock::at(ms(0.0));
+    // Two frames settle the left camera; it is unplugged during the first pairing and its new
+    // stream (2 ms after a right frame) ramps up again.
+    let mut left = brightness_stream(10.0, &[100, 100]);
+    left.push(ScriptEvent::Unplug { failed_reopens: 0 });
+    let restart = 12.0 + 33.3 * 15.0 + 2.0;
+    left.extend(brightness_stream(restart, &[20, 60, 100, 100, 100, 100, 100, 100, 100, 100]));
+    let right = brightness_stream(12.0, &[100; 40]);
+    let cfg = PairingConfig {
+        settle: Settle::Brightness {
+            tolerance: 1.0,
+            window: 2,
+            max_frames: 50,
+        },
+        ..config()
+    };
+    let mut cam = StereoPair::new(
+        ScriptedSource::new("/dev/left", &clock, left),
+        ScriptedSource::new("/dev/right", &clock, right),
+        cfg,
+    )
+    .unwrap();
+    let p = cam.capture().unwrap();
+    // The first pairing got the new stream's first frame (20): it is discarded, the camera
+    // settles again (60, 100, 100) and the pair comes after that, never from the ramp.
+    assert_eq!(p.left.image.as_raw(), &vec![100, 100]);
+    assert!(t_ms(p.left.timestamp) > restart + 3.0 * 33.3, "{:?}", p.left.timestamp);
+    assert_eq!(cam.last_report().left.reopened, 1);
 }
 
 #[test]
@@ -339,7 +516,12 @@ proptest! {
             if !drop_l { left.push(frame_at(base + jl, i as u64, L)); }
             if !drop_r { right.push(frame_at(base + offset_ms.max(-base) + jr + 20.0, i as u64, R)); }
         }
-        let mut cam = pair(&clock, left, right);
+        let mut cam = StereoPair::new(
+            ScriptedSource::new("/dev/left", &clock, left).with_margin(1),
+            ScriptedSource::new("/dev/right", &clock, right).with_margin(1),
+            config(),
+        )
+        .unwrap();
         match cam.capture() {
             Ok(p) => {
                 prop_assert!(p.left.timestamp >= ms(request_ms));

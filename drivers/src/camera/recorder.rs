@@ -12,6 +12,7 @@ use hips::hardware::StereoFrame;
 use image::{GrayImage, ImageFormat};
 
 use super::replay_index::{PairRecord, INDEX_FILE};
+use super::{PixelFormat, RawImage};
 use crate::DriverError;
 
 /// Writes pairs into a new recording folder.
@@ -88,12 +89,57 @@ impl PairRecorder {
         std::fs::rename(&part, &path).map_err(|e| record_err(&path, "rename image", e))
     }
 
-    /// Write one pair (images, then its index line, synced). Returns the index record.
+    fn write_bytes(&self, name: &str, bytes: &[u8]) -> Result<(), DriverError> {
+        let path = self.dir.join(name);
+        let part = self.dir.join(format!("{name}.part"));
+        let mut file = File::create(&part).map_err(|e| record_err(&part, "create image", e))?;
+        file.write_all(bytes)
+            .map_err(|e| record_err(&part, "write image", e))?;
+        file.sync_all()
+            .map_err(|e| record_err(&part, "sync image", e))?;
+        std::fs::rename(&part, &path).map_err(|e| record_err(&path, "rename image", e))
+    }
+
+    /// Write one pair as decoded PNGs (images, then its index line, synced). Returns the
+    /// index record.
     pub fn record(&mut self, pair: &StereoFrame) -> Result<PairRecord, DriverError> {
-        let seq = self.next_seq;
-        let (left, right) = PairRecord::file_names(seq);
+        let (left, right) = PairRecord::file_names(self.next_seq);
         self.write_png(&left, &pair.left.image)?;
         self.write_png(&right, &pair.right.image)?;
+        self.append(pair, left, right)
+    }
+
+    /// Write one pair as the cameras' own MJPEG bytes (`raw`, left and right, exactly as the
+    /// cameras sent them; replayed through the one JPEG decoder), then its index line.
+    /// Refuses buffers that are not MJPEG.
+    pub fn record_raw(
+        &mut self,
+        pair: &StereoFrame,
+        raw: &[RawImage; 2],
+    ) -> Result<PairRecord, DriverError> {
+        let (left, right) = PairRecord::raw_file_names(self.next_seq);
+        for (name, r) in [(&left, &raw[0]), (&right, &raw[1])] {
+            if r.format != PixelFormat::Mjpeg {
+                return Err(DriverError::CameraSetting {
+                    setting: "raw".into(),
+                    what: format!(
+                        "raw recording keeps MJPEG frames; these are {} (record without --raw)",
+                        r.format
+                    ),
+                });
+            }
+            self.write_bytes(name, &r.data)?;
+        }
+        self.append(pair, left, right)
+    }
+
+    fn append(
+        &mut self,
+        pair: &StereoFrame,
+        left: String,
+        right: String,
+    ) -> Result<PairRecord, DriverError> {
+        let seq = self.next_seq;
         let rec = PairRecord {
             seq,
             left,

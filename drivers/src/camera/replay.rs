@@ -1,8 +1,9 @@
 //! A replay camera: a folder of recorded stereo pairs played back as a
 //! [`hips::hardware::StereoCamera`], one pair per `capture`.
 //!
-//! The folder layout is described in [`super::replay_index`] (`index.jsonl` + PNG files; written by
-//! [`super::PairRecorder`]). The index is read and checked when the camera is opened (every
+//! The folder layout is described in [`super::replay_index`] (`index.jsonl` + PNG files, or the
+//! cameras' own MJPEG bytes for a raw recording; written by [`super::PairRecorder`]). JPEG
+//! files are decoded by the one JPEG path ([`super::jpeg`]) that decodes live frames. The index is read and checked when the camera is opened (every
 //! line parses, every named image exists); images are read when their pair is captured.
 
 use std::path::{Path, PathBuf};
@@ -86,13 +87,12 @@ impl ReplayCamera {
 
     fn load(&self, name: &str, line: usize) -> Result<GrayImage, DriverError> {
         let image = self.dir.join(name);
-        let img = image::open(&image).map_err(|e| DriverError::ReplayImage {
+        super::read_luma_file(&image).map_err(|e| DriverError::ReplayImage {
             image: image.clone(),
             index: self.index.clone(),
             line,
             what: format!("unreadable: {e}"),
-        })?;
-        Ok(img.to_luma8())
+        })
     }
 
     /// The next recorded pair; [`DriverError::ReplayExhausted`] after the last.
@@ -187,6 +187,47 @@ mod tests {
         );
         cam.rewind();
         assert_eq!(cam.capture().unwrap().left.image, pair(0).left.image);
+    }
+
+    #[test]
+    fn raw_mjpeg_recordings_replay_through_the_jpeg_path() {
+        use crate::camera::{decode_jpeg_luma, PixelFormat, RawImage};
+        use image::codecs::jpeg::JpegEncoder;
+        let dir = tempfile::tempdir().unwrap();
+        let mut rec = PairRecorder::create(dir.path()).unwrap();
+        let p = pair(0);
+        let jpeg = |img: &GrayImage| {
+            let mut out = Vec::new();
+            JpegEncoder::new_with_quality(&mut out, 90)
+                .encode(img.as_raw(), 8, 6, image::ExtendedColorType::L8)
+                .unwrap();
+            // As a camera sends it: zero padding after EOI.
+            out.extend_from_slice(&[0; 64]);
+            RawImage {
+                format: PixelFormat::Mjpeg,
+                width: 8,
+                height: 6,
+                stride: 0,
+                data: out,
+            }
+        };
+        let raw = [jpeg(&p.left.image), jpeg(&p.right.image)];
+        let r = rec.record_raw(&p, &raw).unwrap();
+        assert_eq!(r.left, "000000_left.jpg");
+        // The bytes on disk are the camera's, padding included.
+        let on_disk = std::fs::read(dir.path().join("000000_left.jpg")).unwrap();
+        assert_eq!(on_disk, raw[0].data);
+        let grey = RawImage {
+            format: PixelFormat::Grey,
+            ..raw[0].clone()
+        };
+        assert!(rec.record_raw(&p, &[grey, raw[1].clone()]).is_err());
+        drop(rec);
+        let mut cam = ReplayCamera::open(dir.path()).unwrap();
+        let got = cam.capture().unwrap();
+        assert_eq!(got.left.image, decode_jpeg_luma(&raw[0].data).unwrap());
+        assert_eq!(got.right.image, decode_jpeg_luma(&raw[1].data).unwrap());
+        assert_eq!(got.left.sequence, p.left.sequence);
     }
 
     #[test]

@@ -51,6 +51,11 @@ impl PairRecord {
     pub fn file_names(seq: u64) -> (String, String) {
         (format!("{seq:06}_left.png"), format!("{seq:06}_right.png"))
     }
+
+    /// The file names of pair `seq` recorded raw (the cameras' own MJPEG bytes).
+    pub fn raw_file_names(seq: u64) -> (String, String) {
+        (format!("{seq:06}_left.jpg"), format!("{seq:06}_right.jpg"))
+    }
 }
 
 fn plain_file_name(name: &str) -> bool {

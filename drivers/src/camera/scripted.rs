@@ -57,8 +57,13 @@ pub struct ScriptedSource {
     events: VecDeque<ScriptEvent>,
     disconnected: bool,
     failing_reopens: u32,
+    latest: Option<u64>,
     /// Calls to `reopen` so far.
     pub reopen_calls: u32,
+    /// Frames after the newest delivered one that may still have been exposed before a request.
+    pub margin: u64,
+    /// The focus it reports.
+    pub focus: Option<i64>,
 }
 
 impl ScriptedSource {
@@ -70,13 +75,22 @@ impl ScriptedSource {
             events: events.into(),
             disconnected: false,
             failing_reopens: 0,
+            latest: None,
             reopen_calls: 0,
+            margin: 0,
+            focus: None,
         }
+    }
+
+    /// The same with a freshness margin of `margin` frames.
+    pub fn with_margin(mut self, margin: u64) -> Self {
+        self.margin = margin;
+        self
     }
 }
 
-/// A 2x1 GREY frame whose pixels are (`sequence` mod 256, `tag`), timestamped `t_ms`, exposure
-/// start = timestamp, arriving 5 ms after it.
+/// A 2x1 GREY frame whose pixels are (`sequence` mod 256, `tag`), timestamped `t_ms` (its
+/// exposure start), arriving 5 ms after it.
 pub fn frame_at(t_ms: f64, sequence: u64, tag: u8) -> ScriptEvent {
     let t = Duration::from_secs_f64(t_ms / 1e3);
     ScriptEvent::Frame {
@@ -90,7 +104,6 @@ pub fn frame_at(t_ms: f64, sequence: u64, tag: u8) -> ScriptEvent {
                 data: vec![(sequence % 256) as u8, tag],
             },
             timestamp: t,
-            exposure_start: t,
             sequence,
         },
     }
@@ -128,6 +141,7 @@ impl FrameSource for ScriptedSource {
         match self.events.pop_front() {
             Some(ScriptEvent::Frame { arrival, frame }) => {
                 self.clock.advance_to(arrival);
+                self.latest = Some(frame.sequence);
                 Ok(frame)
             }
             Some(ScriptEvent::Unplug { failed_reopens }) => {
@@ -165,6 +179,26 @@ impl FrameSource for ScriptedSource {
             });
         }
         self.disconnected = false;
+        self.latest = None;
         Ok(())
+    }
+
+    fn first_fresh_sequence(&self) -> Result<u64, DriverError> {
+        // Frames that arrived by now count as received, popped or not.
+        let now = self.clock.now();
+        let mut latest = self.latest;
+        for e in &self.events {
+            match e {
+                ScriptEvent::Frame { arrival, frame } if *arrival <= now => {
+                    latest = Some(frame.sequence)
+                }
+                _ => break,
+            }
+        }
+        Ok(super::freshness::first_fresh_sequence(latest, self.margin))
+    }
+
+    fn focus(&self) -> Option<i64> {
+        self.focus
     }
 }

@@ -14,13 +14,11 @@ pub struct SourceFrame {
     /// The frame buffer.
     pub raw: RawImage,
     /// The frame's timestamp on the source's clock ([`FrameSource::now`]); for V4L2 the kernel
-    /// buffer timestamp (CLOCK_MONOTONIC). Used to pair the two cameras.
+    /// buffer timestamp (CLOCK_MONOTONIC). Used to pair the two cameras, and a fresh frame's
+    /// timestamp is never before the request.
     pub timestamp: Duration,
-    /// The earliest time, on the same clock, at which exposure of this frame may have begun
-    /// (a conservative lower bound). A frame is fresh for a request made at time `t` only if
-    /// `exposure_start >= t`.
-    pub exposure_start: Duration,
     /// The device's frame sequence number (gaps mean dropped frames; restarts after a reopen).
+    /// Freshness is counted in these ([`FrameSource::first_fresh_sequence`]).
     pub sequence: u64,
 }
 
@@ -37,6 +35,18 @@ pub trait FrameSource {
     /// [`DriverError::CameraDisconnected`] when the device is gone (then [`Self::reopen`] may help).
     fn next_frame(&mut self, timeout: Duration) -> Result<SourceFrame, DriverError>;
 
-    /// Close and reopen the device with the same settings, after a disconnect.
+    /// Close and reopen the device with the same settings (and the same locked focus), after
+    /// a disconnect or a stall. Its sequence numbers then start again.
     fn reopen(&mut self) -> Result<(), DriverError>;
+
+    /// The smallest sequence number whose exposure certainly began after this call: the newest
+    /// sequence received so far + 1 + the margin covering exposure and latency (see
+    /// [`super::freshness`]).
+    fn first_fresh_sequence(&self) -> Result<u64, DriverError>;
+
+    /// The locked focus value (device units), recorded with each sample; `None` when the camera
+    /// has no focus value (fixed lens, or focus left unlocked).
+    fn focus(&self) -> Option<i64> {
+        None
+    }
 }

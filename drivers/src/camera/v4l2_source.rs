@@ -1,13 +1,17 @@
 //! One V4L2 camera as a [`FrameSource`]: opened by path, configured, streaming memory-mapped
 //! buffers from its own capture thread into a [`FrameRing`].
 //!
+//! At open the calibration controls are applied and read back
+//! ([`super::apply_calibration_controls`]); a focus held at open is kept for every reopen.
+//!
 //! Timestamps: V4L2 buffers flagged `TIMESTAMP_MONOTONIC` (every UVC camera) carry the kernel's
-//! CLOCK_MONOTONIC time of the start of frame (`TSTAMP_SRC_SOE`) or end of frame (EOF). The
-//! earliest possible start of exposure is taken as SOE − 1 frame interval (the exposure is at
-//! most one interval) or EOF − 2 intervals (plus the readout). For a camera without monotonic
-//! timestamps the host's dequeue time is used, with exposure start = dequeue − 3 intervals.
+//! CLOCK_MONOTONIC time of the start of frame (`TSTAMP_SRC_SOE`) or end of frame (EOF); for a
+//! camera without monotonic timestamps the host's dequeue time is used. Freshness is not
+//! decided on these but by sequence number: the capture thread publishes the newest sequence
+//! number it dequeued, and [`FrameSource::first_fresh_sequence`] adds the margin of
+//! [`super::freshness`] (exposure + [`CameraConfig::latency`], in frame intervals).
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
 use std::thread::JoinHandle;
 use std::time::Duration;
@@ -19,10 +23,12 @@ use v4l::video::capture::Parameters;
 use v4l::video::Capture;
 use v4l::{Device, Format, FourCC};
 
-use super::controls::{set_gain, set_manual_exposure};
+use super::controls::V4l2Controls;
+use super::freshness::{first_fresh_sequence, fresh_margin_frames};
 use super::ring::{FrameRing, PopError, RingEnd};
 use super::{
-    hint_for_os_error, monotonic_now, CameraConfig, FrameSource, PixelFormat, RawImage, SourceFrame,
+    apply_calibration_controls, hint_for_os_error, monotonic_now, CameraConfig, ControlReport,
+    FocusSetting, FocusState, FrameSource, PixelFormat, RawImage, SourceFrame,
 };
 use crate::DriverError;
 
@@ -50,8 +56,10 @@ pub struct NegotiatedMode {
     pub frame_interval: Duration,
     /// Manual exposure as read back, if one was set.
     pub exposure: Option<Duration>,
-    /// Gain as read back (device units), if one was set.
+    /// Gain as read back (device units), when the camera has a gain control.
     pub gain: Option<i64>,
+    /// Every control set or read at open, read back (focus, exposure, gain, white balance…).
+    pub controls: ControlReport,
     /// Driver name (e.g. `uvcvideo`).
     pub driver: String,
     /// Card name (the camera's product name).
@@ -78,14 +86,10 @@ pub struct CapturedBuffer {
 /// Turn a captured buffer into a [`SourceFrame`] with the timing rules of the module docs.
 pub fn to_source_frame(buf: CapturedBuffer, mode: &NegotiatedMode) -> SourceFrame {
     let flags = Flags::from(buf.flags);
-    let ts_type = flags & Flags::TIMESTAMP_MASK;
-    let interval = mode.frame_interval;
-    let (timestamp, exposure_start) = if ts_type == Flags::TIMESTAMP_MONOTONIC {
-        let soe = flags & Flags::TSTAMP_SRC_MASK == Flags::TSTAMP_SRC_SOE;
-        let back = if soe { interval } else { 2 * interval };
-        (buf.kernel_time, buf.kernel_time.saturating_sub(back))
+    let timestamp = if flags & Flags::TIMESTAMP_MASK == Flags::TIMESTAMP_MONOTONIC {
+        buf.kernel_time
     } else {
-        (buf.host_time, buf.host_time.saturating_sub(3 * interval))
+        buf.host_time
     };
     SourceFrame {
         raw: RawImage {
@@ -96,7 +100,6 @@ pub fn to_source_frame(buf: CapturedBuffer, mode: &NegotiatedMode) -> SourceFram
             data: buf.data,
         },
         timestamp,
-        exposure_start,
         sequence: u64::from(buf.sequence),
     }
 }
@@ -109,6 +112,8 @@ pub struct V4l2Source {
     ring: Arc<FrameRing<CapturedBuffer>>,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
+    /// Newest sequence number dequeued + 1 (0: none yet), written by the capture thread.
+    latest: Arc<AtomicU64>,
 }
 
 fn io_err(device: &str, what: &str, e: std::io::Error) -> DriverError {
@@ -150,18 +155,36 @@ impl V4l2Source {
         let (mode, stream) = configure(config, &name)?;
         let ring = Arc::new(FrameRing::new(RING_FRAMES));
         let stop = Arc::new(AtomicBool::new(false));
-        let thread = spawn_capture(stream, &name, Arc::clone(&ring), Arc::clone(&stop))?;
+        let latest = Arc::new(AtomicU64::new(0));
+        let thread = spawn_capture(
+            stream,
+            &name,
+            Arc::clone(&ring),
+            Arc::clone(&stop),
+            Arc::clone(&latest),
+        )?;
+        let mut config = config.clone();
+        hold_focus(&mut config, &mode.controls);
         Ok(V4l2Source {
-            config: config.clone(),
+            config,
             name,
             mode,
             ring,
             stop,
             thread: Some(thread),
+            latest,
         })
     }
 
-    /// The settings it was opened with.
+    /// The freshness margin in frames: (exposure, or one interval under auto exposure,
+    /// + the configured latency) / the frame interval, rounded up.
+    pub fn fresh_margin(&self) -> u64 {
+        let interval = self.mode.frame_interval;
+        let exposure = self.mode.exposure.unwrap_or(interval);
+        fresh_margin_frames(exposure, self.config.latency, interval)
+    }
+
+    /// The settings it was opened with (a focus held at open is `Fixed` to the held value).
     pub fn config(&self) -> &CameraConfig {
         &self.config
     }
@@ -183,6 +206,15 @@ impl V4l2Source {
                 tracing::warn!("{}: capture thread panicked while stopping", self.name);
             }
         }
+    }
+}
+
+/// A focus held at open is kept at that value for every reopen.
+fn hold_focus(config: &mut CameraConfig, report: &ControlReport) {
+    if let (FocusSetting::Hold, Some(FocusState::Locked(Some(v)))) =
+        (config.controls.focus, report.focus)
+    {
+        config.controls.focus = FocusSetting::Fixed(v);
     }
 }
 
@@ -266,14 +298,7 @@ fn configure(
             });
         }
     }
-    let exposure = match config.exposure {
-        Some(e) => Some(set_manual_exposure(&dev, name, e)?),
-        None => None,
-    };
-    let gain = match config.gain {
-        Some(g) => Some(set_gain(&dev, name, g)?),
-        None => None,
-    };
+    let controls = apply_calibration_controls(&mut V4l2Controls(&dev), name, &config.controls)?;
     let mut stream = Stream::with_buffers(&dev, Type::VideoCapture, config.buffers)
         .map_err(|e| io_err(name, "request buffers", e))?;
     stream.set_timeout(STARTUP_TIMEOUT);
@@ -283,8 +308,9 @@ fn configure(
         height: got.height,
         stride,
         frame_interval,
-        exposure,
-        gain,
+        exposure: controls.exposure,
+        gain: controls.gain,
+        controls,
         driver: caps.driver,
         card: caps.card,
         bus: caps.bus,
@@ -298,6 +324,7 @@ fn spawn_capture(
     name: &str,
     ring: Arc<FrameRing<CapturedBuffer>>,
     stop: Arc<AtomicBool>,
+    latest: Arc<AtomicU64>,
 ) -> Result<JoinHandle<()>, DriverError> {
     let (started_tx, started_rx) = mpsc::sync_channel::<Result<(), RingEnd>>(1);
     let thread_name = format!("capture {name}");
@@ -306,12 +333,12 @@ fn spawn_capture(
         .name(thread_name)
         .spawn(move || {
             // The first `next` queues every buffer and starts the stream (ENOSPC shows here).
-            let mut first = read_one(&mut stream, "start streaming");
+            let mut first = read_one(&mut stream, "start streaming", &latest);
             for _ in 0..STARTUP_CORRUPT_FRAMES {
                 if !matches!(first, Ok(None)) {
                     break;
                 }
-                first = read_one(&mut stream, "dequeue buffer");
+                first = read_one(&mut stream, "dequeue buffer", &latest);
             }
             match first {
                 Ok(Some(buf)) => {
@@ -348,7 +375,7 @@ fn spawn_capture(
                         return;
                     }
                 }
-                match read_one(&mut stream, "dequeue buffer") {
+                match read_one(&mut stream, "dequeue buffer", &latest) {
                     Ok(Some(buf)) => ring.push(buf),
                     Ok(None) => {}
                     Err(end) => {
@@ -386,9 +413,18 @@ fn spawn_capture(
     }
 }
 
+/// Errors after which the device is closed and reopened like an unplugged one: ENODEV, and
+/// the USB errors that leave the node in place (EPROTO is the −71 of a flaky cable or hub).
+fn reopenable(errno: Option<i32>) -> bool {
+    matches!(
+        errno,
+        Some(libc::ENODEV | libc::EPROTO | libc::EIO | libc::ESHUTDOWN | libc::EPIPE)
+    )
+}
+
 fn ring_end(what: &str, e: &std::io::Error) -> RingEnd {
     RingEnd {
-        disconnected: e.raw_os_error() == Some(libc::ENODEV),
+        disconnected: reopenable(e.raw_os_error()),
         what: what.into(),
         errno: e.raw_os_error(),
         message: e.to_string(),
@@ -396,9 +432,15 @@ fn ring_end(what: &str, e: &std::io::Error) -> RingEnd {
 }
 
 /// Dequeue one buffer and copy it out; `None` for a buffer the driver flagged as corrupt
-/// (`V4L2_BUF_FLAG_ERROR`, e.g. an incomplete USB transfer), which is skipped.
-fn read_one(stream: &mut Stream<'static>, what: &str) -> Result<Option<CapturedBuffer>, RingEnd> {
+/// (`V4L2_BUF_FLAG_ERROR`, e.g. an incomplete USB transfer), which is skipped. Either way its
+/// sequence number is published in `latest` (+ 1), for freshness.
+fn read_one(
+    stream: &mut Stream<'static>,
+    what: &str,
+    latest: &AtomicU64,
+) -> Result<Option<CapturedBuffer>, RingEnd> {
     let (bytes, meta) = CaptureStream::next(stream).map_err(|e| ring_end(what, &e))?;
+    latest.store(u64::from(meta.sequence) + 1, Ordering::SeqCst);
     if meta.flags.contains(Flags::ERROR) {
         tracing::debug!(
             "skipping buffer {} flagged as corrupt by the driver",
@@ -446,12 +488,29 @@ impl FrameSource for V4l2Source {
         let (mode, stream) = configure(&self.config, &self.name)?;
         let ring = Arc::new(FrameRing::new(RING_FRAMES));
         let stop = Arc::new(AtomicBool::new(false));
-        let thread = spawn_capture(stream, &self.name, Arc::clone(&ring), Arc::clone(&stop))?;
+        let latest = Arc::new(AtomicU64::new(0));
+        let thread = spawn_capture(
+            stream,
+            &self.name,
+            Arc::clone(&ring),
+            Arc::clone(&stop),
+            Arc::clone(&latest),
+        )?;
         self.mode = mode;
         self.ring = ring;
         self.stop = stop;
         self.thread = Some(thread);
+        self.latest = latest;
         Ok(())
+    }
+
+    fn first_fresh_sequence(&self) -> Result<u64, DriverError> {
+        let latest = self.latest.load(Ordering::SeqCst).checked_sub(1);
+        Ok(first_fresh_sequence(latest, self.fresh_margin()))
+    }
+
+    fn focus(&self) -> Option<i64> {
+        self.mode.controls.focus.and_then(|f| f.value())
     }
 }
 
@@ -468,6 +527,7 @@ mod tests {
             frame_interval: Duration::from_millis(40),
             exposure: None,
             gain: None,
+            controls: ControlReport::default(),
             driver: "test".into(),
             card: "test".into(),
             bus: "test".into(),
@@ -485,38 +545,49 @@ mod tests {
     }
 
     #[test]
-    fn monotonic_start_of_frame_backs_off_one_interval() {
+    fn monotonic_buffers_keep_the_kernel_timestamp() {
         let f = to_source_frame(
             buf(Flags::TIMESTAMP_MONOTONIC | Flags::TSTAMP_SRC_SOE),
             &mode(),
         );
         assert_eq!(f.timestamp, Duration::from_millis(1000));
-        assert_eq!(f.exposure_start, Duration::from_millis(960));
         assert_eq!(f.sequence, 7);
         assert_eq!(f.raw.data, vec![1, 2]);
         assert_eq!(f.raw.stride, 2);
-    }
-
-    #[test]
-    fn monotonic_end_of_frame_backs_off_two_intervals() {
-        let f = to_source_frame(buf(Flags::TIMESTAMP_MONOTONIC), &mode());
-        assert_eq!(f.timestamp, Duration::from_millis(1000));
-        assert_eq!(f.exposure_start, Duration::from_millis(920));
+        let eof = to_source_frame(buf(Flags::TIMESTAMP_MONOTONIC), &mode());
+        assert_eq!(eof.timestamp, Duration::from_millis(1000));
     }
 
     #[test]
     fn unknown_clock_uses_the_host_dequeue_time() {
         let f = to_source_frame(buf(Flags::TIMESTAMP_COPY), &mode());
         assert_eq!(f.timestamp, Duration::from_millis(1010));
-        assert_eq!(f.exposure_start, Duration::from_millis(890));
-        let early = CapturedBuffer {
-            host_time: Duration::from_millis(5),
-            ..buf(Flags::empty())
+    }
+
+    #[test]
+    fn a_held_focus_is_kept_for_reopens() {
+        let mut c = CameraConfig::new("/dev/video0");
+        let report = ControlReport {
+            focus: Some(FocusState::Locked(Some(37))),
+            ..ControlReport::default()
         };
-        assert_eq!(
-            to_source_frame(early, &mode()).exposure_start,
-            Duration::ZERO
-        );
+        hold_focus(&mut c, &report);
+        assert_eq!(c.controls.focus, FocusSetting::Fixed(37));
+        // A rig value stays as the rig gave it.
+        let mut fixed = CameraConfig::new("/dev/video0");
+        fixed.controls.focus = FocusSetting::Fixed(10);
+        hold_focus(&mut fixed, &report);
+        assert_eq!(fixed.controls.focus, FocusSetting::Fixed(10));
+    }
+
+    #[test]
+    fn usb_errors_that_keep_the_node_are_reopened_like_an_unplug() {
+        for errno in [libc::ENODEV, libc::EPROTO, libc::EIO] {
+            let e = std::io::Error::from_raw_os_error(errno);
+            assert!(ring_end("dequeue buffer", &e).disconnected, "{errno}");
+        }
+        let busy = std::io::Error::from_raw_os_error(libc::EBUSY);
+        assert!(!ring_end("start streaming", &busy).disconnected);
     }
 
     #[test]

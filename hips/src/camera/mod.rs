@@ -19,6 +19,7 @@
 // Checks are written `!(x > 0.0)` on purpose: they must also reject NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod baseline;
 mod cahv;
 mod cahvor;
 mod cahvore;
@@ -32,6 +33,7 @@ mod radial;
 mod square_centre;
 pub mod unproject;
 
+pub use baseline::{check_baseline, BaselineCheck};
 pub use internal::Internal;
 pub use mrcal::MrcalModel;
 pub use params::{FitSet, ModelParams, ParamSpec};
