@@ -18,7 +18,11 @@ fn frame() -> Vec<u8> {
         seed ^= seed << 13;
         seed ^= seed >> 17;
         seed ^= seed << 5;
-        let check = if ((x / 40) + (y / 40)) % 2 == 0 { 60 } else { 190 };
+        let check = if ((x / 40) + (y / 40)) % 2 == 0 {
+            60
+        } else {
+            190
+        };
         let n = (seed % 24) as u8;
         image::Rgb([
             (check as u8).wrapping_add(n),
@@ -70,7 +74,11 @@ fn decode(c: &mut Criterion) {
         b.iter(|| decode_jpeg_luma(&bare).expect("decode"))
     });
     group.finish();
-    eprintln!("frame: {} bytes ({} without tables)", jpeg.len(), bare.len());
+    eprintln!(
+        "frame: {} bytes ({} without tables)",
+        jpeg.len(),
+        bare.len()
+    );
 }
 
 criterion_group!(benches, decode);

@@ -300,7 +300,8 @@ mod tests {
         // Focus is written only when a camera has one, and read back exactly.
         let json = serde_json::to_string(&rec(0)).unwrap();
         assert!(!json.contains("focus"), "{json}");
-        let back: SampleRecord = serde_json::from_str(&serde_json::to_string(&focused(1, 7)).unwrap()).unwrap();
+        let back: SampleRecord =
+            serde_json::from_str(&serde_json::to_string(&focused(1, 7)).unwrap()).unwrap();
         assert_eq!(back.focus, [Some(7), None]);
     }
 

@@ -281,7 +281,10 @@ fn a_refocus_between_samples_stops_the_preplan_naming_the_camera() {
     let e = hips.run_preplan(&preplan_poses()).unwrap_err();
     match &e {
         HipsError::MixedFocus {
-            camera, first, now, what,
+            camera,
+            first,
+            now,
+            what,
         } => {
             assert_eq!(camera, "left");
             assert_eq!((*first, *now), (Some(30), Some(42)));

@@ -50,7 +50,9 @@ use vision::VisionError;
 use super::mock_hardware::{lock_queue, mock_parts, mock_scene, OracleQueue};
 pub use super::mock_hardware::{MockTruth, OracleCameras};
 use super::rig_settings::{loop_settings, nominal_kinematics, nominal_models};
-use crate::rig::{identity_of, ArmDriver, CameraDriver, CameraSection, FiducialKind, FocusField, LoadedRig, Rig};
+use crate::rig::{
+    identity_of, ArmDriver, CameraDriver, CameraSection, FiducialKind, FocusField, LoadedRig, Rig,
+};
 
 /// An error of one of the erased drivers.
 #[derive(Debug, thiserror::Error)]
@@ -411,7 +413,9 @@ fn dynamixel_arm(rig: &Rig, chain: &Chain) -> Result<DynamixelArm> {
 pub fn v4l2_settings(c: &CameraSection, device: &str) -> Result<(CameraConfig, PairingConfig)> {
     let format: PixelFormat = c.format.parse().context("cameras.format")?;
     let exposure = if c.exposure > 0 {
-        ExposureSetting::Manual(drivers::camera::controls::exposure_from_device_units(c.exposure))
+        ExposureSetting::Manual(drivers::camera::controls::exposure_from_device_units(
+            c.exposure,
+        ))
     } else {
         ExposureSetting::Auto
     };

@@ -4,7 +4,7 @@
 //! recovery.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
@@ -143,10 +143,7 @@ fn section(a: &StereoArgs) -> Result<CameraSection> {
     let _: PixelFormat = a.format.parse()?;
     let (width, height) = parse_size(&a.size)?;
     let exposure = match a.exposure_ms {
-        Some(ms) => {
-            let units = drivers::camera::controls::exposure_to_device_units(exposure_from_ms(ms)?)?;
-            units
-        }
+        Some(ms) => drivers::camera::controls::exposure_to_device_units(exposure_from_ms(ms)?)?,
         None => 0,
     };
     let focus = match a.focus.as_str() {
@@ -165,7 +162,11 @@ fn section(a: &StereoArgs) -> Result<CameraSection> {
         bail!("--timeout-ms must be more than 0");
     }
     let skew = positive_ms("max-skew-ms", a.max_skew_ms)?;
-    let path = |p: &Option<PathBuf>| p.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
+    let path = |p: &Option<PathBuf>| {
+        p.as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default()
+    };
     Ok(CameraSection {
         driver: CameraDriver::V4l2,
         layout: if a.device.is_some() {
@@ -524,8 +525,19 @@ mod tests {
     #[test]
     fn auto_exposure_focus_and_side_by_side_options() {
         let a = stereo(&[
-            "capture", "--device", "/dev/video4", "--size", "2560x720", "--focus", "45",
-            "--power-line-hz", "50", "--settle-frames", "12", "--out", "x",
+            "capture",
+            "--device",
+            "/dev/video4",
+            "--size",
+            "2560x720",
+            "--focus",
+            "45",
+            "--power-line-hz",
+            "50",
+            "--settle-frames",
+            "12",
+            "--out",
+            "x",
         ]);
         let c = section(&a).unwrap();
         assert_eq!(c.layout, "side-by-side");
@@ -631,8 +643,14 @@ mod tests {
             "{t}"
         );
         assert!(!t.contains("/dev/video1 and"), "{t}");
-        assert!(t.contains("by-path: /dev/v4l/by-path/pci-0000:00:14.0-usb-0:2:1.0"), "{t}");
-        assert!(t.contains("rig identity: \"usb:1-2\" (no serial number)"), "{t}");
+        assert!(
+            t.contains("by-path: /dev/v4l/by-path/pci-0000:00:14.0-usb-0:2:1.0"),
+            "{t}"
+        );
+        assert!(
+            t.contains("rig identity: \"usb:1-2\" (no serial number)"),
+            "{t}"
+        );
         assert!(
             t.contains("note: /dev/video0 and /dev/video2 are the same model")
                 && t.contains("cannot be told apart by id"),

@@ -178,7 +178,12 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
         }
     }
     c.range("cameras.latency_ms", cam.latency_ms as f64, 0.0, 10_000.0)?;
-    c.range("cameras.settle_frames", cam.settle_frames as f64, 0.0, 10_000.0)?;
+    c.range(
+        "cameras.settle_frames",
+        cam.settle_frames as f64,
+        0.0,
+        10_000.0,
+    )?;
     c.range(
         "cameras.replug_timeout_ms",
         cam.replug_timeout_ms as f64,
@@ -206,7 +211,7 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
                     "a side-by-side module needs its device",
                 ));
             }
-            if cam.width % 2 != 0 {
+            if !cam.width.is_multiple_of(2) {
                 return Err(c.err(
                     "cameras.width",
                     cam.width,
@@ -389,11 +394,20 @@ mod tests {
         let e = err("layout = \"side-by-side\"\ndevice = \"/dev/video0\"\nwidth = 1281\n");
         assert!(e.contains("cameras.width") && e.contains("even"), "{e}");
         let e = err("left_device = \"/dev/video0\"\nright_device = \"/dev/video0\"\n");
-        assert!(e.contains("cameras.right_device") && e.contains("side-by-side"), "{e}");
+        assert!(
+            e.contains("cameras.right_device") && e.contains("side-by-side"),
+            "{e}"
+        );
         let e = err("focus = \"auto\"\n");
-        assert!(e.contains("cameras.focus") && e.contains("hold, leave"), "{e}");
+        assert!(
+            e.contains("cameras.focus") && e.contains("hold, leave"),
+            "{e}"
+        );
         let e = err("left_identity = \"1-2\"\n");
-        assert!(e.contains("cameras.left_identity") && e.contains("usb:PORT"), "{e}");
+        assert!(
+            e.contains("cameras.left_identity") && e.contains("usb:PORT"),
+            "{e}"
+        );
         let e = err("left_identity = \"usb:1-2\"\nright_identity = \"usb:1-2\"\n");
         assert!(e.contains("cameras.right_identity"), "{e}");
         let e = err("power_line_hz = 55\n");

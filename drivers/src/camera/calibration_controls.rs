@@ -126,7 +126,11 @@ pub struct ControlReport {
 impl ControlReport {
     /// The value read back of control `id`, if it was touched.
     pub fn read(&self, id: u32) -> Option<i64> {
-        self.controls.iter().rev().find(|c| c.id == id).map(|c| c.read)
+        self.controls
+            .iter()
+            .rev()
+            .find(|c| c.id == id)
+            .map(|c| c.read)
     }
 }
 
@@ -349,17 +353,32 @@ impl<D: ControlDevice + ?Sized> Ctl<'_, D> {
                 let hint = "This camera cannot fix its exposure through V4L2; use auto \
                             exposure and keep the lighting constant.";
                 if auto.is_none() {
-                    return Err(missing(self.device, "exposure_auto", CID_EXPOSURE_AUTO, hint));
+                    return Err(missing(
+                        self.device,
+                        "exposure_auto",
+                        CID_EXPOSURE_AUTO,
+                        hint,
+                    ));
                 }
                 self.set("exposure_auto", CID_EXPOSURE_AUTO, EXPOSURE_MANUAL)?;
                 self.no_priority()?;
                 let range = self
                     .query("exposure_absolute", CID_EXPOSURE_ABSOLUTE)?
                     .ok_or_else(|| {
-                        missing(self.device, "exposure_absolute", CID_EXPOSURE_ABSOLUTE, hint)
+                        missing(
+                            self.device,
+                            "exposure_absolute",
+                            CID_EXPOSURE_ABSOLUTE,
+                            hint,
+                        )
                     })?
                     .range;
-                check_range(self.device, "exposure_absolute (100 µs units)", units, &range)?;
+                check_range(
+                    self.device,
+                    "exposure_absolute (100 µs units)",
+                    units,
+                    &range,
+                )?;
                 let back = self.set("exposure_absolute", CID_EXPOSURE_ABSOLUTE, units)?;
                 self.report.exposure = Some(exposure_from_device_units(back));
             }
@@ -378,7 +397,10 @@ impl<D: ControlDevice + ?Sized> Ctl<'_, D> {
                     if mode < info.range.min || mode > info.range.max {
                         continue;
                     }
-                    if self.try_set("exposure_auto", CID_EXPOSURE_AUTO, mode).is_ok() {
+                    if self
+                        .try_set("exposure_auto", CID_EXPOSURE_AUTO, mode)
+                        .is_ok()
+                    {
                         let read = self
                             .dev
                             .get(CID_EXPOSURE_AUTO)
@@ -477,7 +499,8 @@ pub fn apply_calibration_controls<D: ControlDevice + ?Sized>(
     c.power_line(settings.power_line_hz)?;
     c.exposure(settings.exposure)?;
     c.gain(settings.gain)?;
-    if c.query("exposure_absolute", CID_EXPOSURE_ABSOLUTE)?.is_some()
+    if c.query("exposure_absolute", CID_EXPOSURE_ABSOLUTE)?
+        .is_some()
         && settings.exposure == ExposureSetting::Auto
     {
         c.read("exposure_absolute", CID_EXPOSURE_ABSOLUTE)?;

@@ -61,7 +61,14 @@ fn a_rig_focus_value_is_set_and_read_back_and_checked_against_the_range() {
     )
     .unwrap_err();
     assert!(
-        matches!(e, DriverError::CameraControlRange { value: 400, max: 250, .. }),
+        matches!(
+            e,
+            DriverError::CameraControlRange {
+                value: 400,
+                max: 250,
+                ..
+            }
+        ),
         "{e}"
     );
 }
@@ -72,7 +79,10 @@ fn a_camera_that_cannot_lock_focus_is_refused_naming_it() {
     let e = apply(&mut dev, ControlSettings::default()).unwrap_err();
     assert!(matches!(e, DriverError::FocusNotLocked { .. }), "{e}");
     let s = e.to_string();
-    assert!(s.contains("/dev/video0") && s.contains("focus_auto reads 1"), "{s}");
+    assert!(
+        s.contains("/dev/video0") && s.contains("focus_auto reads 1"),
+        "{s}"
+    );
     assert!(s.contains("focus = \"leave\""), "{s}");
     // A focus that drifts off the written value is refused too.
     let mut dev = c920().ignoring(CID_FOCUS_ABSOLUTE);
@@ -126,11 +136,17 @@ fn white_balance_goes_off_and_power_line_is_set() {
         power_line_hz: Some(55),
         ..s
     };
-    assert!(apply(&mut c920(), bad).unwrap_err().to_string().contains("55"));
+    assert!(apply(&mut c920(), bad)
+        .unwrap_err()
+        .to_string()
+        .contains("55"));
     // Without the control it is a warning.
     let mut plain = ScriptedControls::default();
     let r = apply(&mut plain, s).unwrap();
-    assert!(r.warnings.iter().any(|w| w.contains("power_line_frequency")));
+    assert!(r
+        .warnings
+        .iter()
+        .any(|w| w.contains("power_line_frequency")));
 }
 
 #[test]
@@ -138,7 +154,10 @@ fn auto_exposure_is_switched_back_on_not_left_manual() {
     let mut dev = c920();
     let r = apply(&mut dev, ControlSettings::default()).unwrap();
     // The previous run left it manual; auto (aperture priority on UVC) is restored.
-    assert_eq!(dev.value(CID_EXPOSURE_AUTO), Some(EXPOSURE_APERTURE_PRIORITY));
+    assert_eq!(
+        dev.value(CID_EXPOSURE_AUTO),
+        Some(EXPOSURE_APERTURE_PRIORITY)
+    );
     assert_eq!(dev.value(CID_EXPOSURE_AUTO_PRIORITY), Some(0));
     assert!(r.auto_exposure);
     assert_eq!(r.read(CID_EXPOSURE_ABSOLUTE), Some(250));
@@ -151,7 +170,11 @@ fn auto_exposure_is_switched_back_on_not_left_manual() {
     // One that stays manual whatever is written is an error, not a silent manual exposure.
     let mut stuck = c920().ignoring(CID_EXPOSURE_AUTO);
     let e = apply(&mut stuck, ControlSettings::default()).unwrap_err();
-    assert!(e.to_string().contains("auto exposure cannot be switched on"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("auto exposure cannot be switched on"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -178,7 +201,10 @@ fn manual_exposure_and_gain_are_set_and_read_back() {
     )
     .unwrap_err()
     .to_string();
-    assert!(e.contains("exposure_absolute") && e.contains("3..=2047"), "{e}");
+    assert!(
+        e.contains("exposure_absolute") && e.contains("3..=2047"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -84,8 +84,14 @@ mod tests {
             );
             println!("| {fps} | {e_ms} | {l_ms} | {measured} | {formula} |");
             // The formula always suffices, and is at most one frame more than the worst case.
-            assert!(formula >= measured, "{fps} fps E {e_ms} L {l_ms}: {formula} < {measured}");
-            assert!(formula <= measured + 1, "{fps} fps E {e_ms} L {l_ms}: {formula} vs {measured}");
+            assert!(
+                formula >= measured,
+                "{fps} fps E {e_ms} L {l_ms}: {formula} < {measured}"
+            );
+            assert!(
+                formula <= measured + 1,
+                "{fps} fps E {e_ms} L {l_ms}: {formula} vs {measured}"
+            );
         }
     }
 

@@ -12,7 +12,8 @@ use hips::hardware::StereoCamera;
 use super::*;
 
 fn env(name: &str) -> String {
-    std::env::var(name).unwrap_or_else(|_| panic!("set {name} (see drivers/src/camera/hardware_tests.rs)"))
+    std::env::var(name)
+        .unwrap_or_else(|_| panic!("set {name} (see drivers/src/camera/hardware_tests.rs)"))
 }
 
 #[test]
@@ -31,9 +32,16 @@ fn camera_hardware_focus_is_locked_and_kept_over_a_reopen() {
         assert_eq!(cam.config().controls.focus, FocusSetting::Fixed(v));
     }
     FrameSource::reopen(&mut cam).unwrap();
-    assert_eq!(cam.mode().controls.focus, Some(focus), "the held focus survives a reopen");
     assert_eq!(
-        cam.mode().controls.read(controls::CID_FOCUS_AUTO).unwrap_or(0),
+        cam.mode().controls.focus,
+        Some(focus),
+        "the held focus survives a reopen"
+    );
+    assert_eq!(
+        cam.mode()
+            .controls
+            .read(controls::CID_FOCUS_AUTO)
+            .unwrap_or(0),
         0
     );
 }

@@ -71,13 +71,8 @@ fn read_attr(dir: &Path, name: &str) -> Option<String> {
 pub fn usb_identity(node: &Path, sys_root: &Path) -> Option<UsbIdentity> {
     let real = std::fs::canonicalize(node).ok()?;
     let name = real.file_name()?;
-    let interface = std::fs::canonicalize(
-        sys_root
-            .join("class/video4linux")
-            .join(name)
-            .join("device"),
-    )
-    .ok()?;
+    let interface =
+        std::fs::canonicalize(sys_root.join("class/video4linux").join(name).join("device")).ok()?;
     // The interface (`1-2:1.0`) sits in its USB device's folder (`1-2`), which has the ids.
     let usb: PathBuf = interface.parent()?.to_path_buf();
     Some(UsbIdentity {
@@ -228,11 +223,17 @@ mod tests {
         let e = check_pair_identity(names, [Some(&serial), None], [Some(&l), Some(&r)])
             .unwrap_err()
             .to_string();
-        assert!(e.contains("serial XYZ") && e.contains("USB port 1-2"), "{e}");
+        assert!(
+            e.contains("serial XYZ") && e.contains("USB port 1-2"),
+            "{e}"
+        );
         let e = check_pair_identity(names, [None, Some(&er)], [Some(&l), None])
             .unwrap_err()
             .to_string();
-        assert!(e.contains("/dev/video2") && e.contains("cannot be read"), "{e}");
+        assert!(
+            e.contains("/dev/video2") && e.contains("cannot be read"),
+            "{e}"
+        );
         check_pair_identity(names, [None, None], [None, None]).unwrap();
     }
 }

@@ -164,9 +164,7 @@ fn layout(data: &[u8]) -> Result<Layout, String> {
                 // Entropy-coded data: 0xFF is followed by 0x00 (a stuffed byte) or RSTn.
                 loop {
                     match (data.get(pos), data.get(pos + 1)) {
-                        (Some(0xFF), Some(&b)) if b != 0x00 && !(0xD0..=0xD7).contains(&b) => {
-                            break
-                        }
+                        (Some(0xFF), Some(&b)) if b != 0x00 && !(0xD0..=0xD7).contains(&b) => break,
                         (Some(_), Some(_)) => pos += 1,
                         _ => return Err(truncated(data.len())),
                     }

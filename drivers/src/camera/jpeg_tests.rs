@@ -18,7 +18,12 @@ fn textured_rgb(w: u32, h: u32) -> RgbImage {
 fn encode_rgb(img: &RgbImage, quality: u8) -> Vec<u8> {
     let mut out = Vec::new();
     JpegEncoder::new_with_quality(&mut out, quality)
-        .encode(img.as_raw(), img.width(), img.height(), ExtendedColorType::Rgb8)
+        .encode(
+            img.as_raw(),
+            img.width(),
+            img.height(),
+            ExtendedColorType::Rgb8,
+        )
         .unwrap();
     out
 }
@@ -26,7 +31,12 @@ fn encode_rgb(img: &RgbImage, quality: u8) -> Vec<u8> {
 fn encode_grey(img: &GrayImage) -> Vec<u8> {
     let mut out = Vec::new();
     JpegEncoder::new_with_quality(&mut out, 90)
-        .encode(img.as_raw(), img.width(), img.height(), ExtendedColorType::L8)
+        .encode(
+            img.as_raw(),
+            img.width(),
+            img.height(),
+            ExtendedColorType::L8,
+        )
         .unwrap();
     out
 }
@@ -151,7 +161,10 @@ fn luma_only_is_the_jpeg_luma_of_the_source() {
         sum += d;
     }
     let mean = sum / f64::from(64 * 48);
-    assert!(worst <= 4.0 && mean <= 1.0, "luma error max {worst}, mean {mean}");
+    assert!(
+        worst <= 4.0 && mean <= 1.0,
+        "luma error max {worst}, mean {mean}"
+    );
 }
 
 #[test]
@@ -215,5 +228,8 @@ fn image_files_go_through_the_same_path() {
     let e = read_luma_file(&dir.path().join("missing.jpg"))
         .unwrap_err()
         .to_string();
-    assert!(e.contains("missing.jpg") && e.contains("cannot read"), "{e}");
+    assert!(
+        e.contains("missing.jpg") && e.contains("cannot read"),
+        "{e}"
+    );
 }

@@ -38,8 +38,8 @@ mod recorder;
 pub mod replay;
 pub mod replay_index;
 mod ring;
-mod side_by_side;
 pub mod settle;
+mod side_by_side;
 mod source;
 mod stereo_v4l2;
 mod v4l2_source;
@@ -68,12 +68,12 @@ pub use hint::hint_for_os_error;
 pub use identity::{check_pair_identity, usb_identity, ExpectedIdentity, UsbIdentity};
 pub use jpeg::{decode_jpeg_luma, read_luma_file};
 pub use pairing::{CameraCounts, CaptureReport, PairingConfig, StereoPair};
-pub use settle::Settle;
-pub use side_by_side::{split_side_by_side, SideBySide};
 pub use pixel_format::PixelFormat;
 pub use recorder::PairRecorder;
 pub use replay::ReplayCamera;
 pub use replay_index::{parse_index, PairRecord, INDEX_FILE};
+pub use settle::Settle;
+pub use side_by_side::{split_side_by_side, SideBySide};
 pub use source::{FrameSource, SourceFrame};
 pub use stereo_v4l2::{
     check_identities, open_v4l2_side_by_side, open_v4l2_stereo, V4l2SideBySideCamera,

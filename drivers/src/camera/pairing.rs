@@ -231,7 +231,10 @@ impl<L: FrameSource, R: FrameSource> StereoPair<L, R> {
         result
     }
 
-    fn capture_counting(&mut self, counts: &mut [CameraCounts; 2]) -> Result<StereoFrame, DriverError> {
+    fn capture_counting(
+        &mut self,
+        counts: &mut [CameraCounts; 2],
+    ) -> Result<StereoFrame, DriverError> {
         let cfg = self.config.clone();
         // A reopen during pairing restarts auto exposure: settle and pair again (bounded).
         for _ in 0..3 {
@@ -251,9 +254,16 @@ impl<L: FrameSource, R: FrameSource> StereoPair<L, R> {
             counts[1].add(&rs.counts);
             let pair = result?;
             let needs_settle = cfg.settle != Settle::Off;
-            self.settled = [!(ls.reopened && needs_settle), !(rs.reopened && needs_settle)];
+            self.settled = [
+                !(ls.reopened && needs_settle),
+                !(rs.reopened && needs_settle),
+            ];
             if self.settled == [true, true] {
-                self.last_raw = ls.last_raw.take().zip(rs.last_raw.take()).map(|(l, r)| [l, r]);
+                self.last_raw = ls
+                    .last_raw
+                    .take()
+                    .zip(rs.last_raw.take())
+                    .map(|(l, r)| [l, r]);
                 return Ok(pair);
             }
         }

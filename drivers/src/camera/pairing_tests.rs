@@ -93,7 +93,8 @@ fn a_frame_timestamped_after_the_request_but_exposed_before_is_stale() {
     // 2 frames (exposure + latency) it may have been exposed before it: frames 0 and 1 are
     // stale by sequence number although timestamped after the request.
     let clock = ScriptClock::at(ms(100.0));
-    let left = ScriptedSource::new("/dev/left", &clock, stream(105.0, 33.3, 0, 5, L)).with_margin(2);
+    let left =
+        ScriptedSource::new("/dev/left", &clock, stream(105.0, 33.3, 0, 5, L)).with_margin(2);
     let right = ScriptedSource::new("/dev/right", &clock, stream(171.0, 33.3, 0, 3, R));
     let mut cam = StereoPair::new(left, right, config()).unwrap();
     let p = cam.capture().unwrap();
@@ -107,8 +108,10 @@ fn the_margin_counts_from_the_newest_frame_received_at_the_request() {
     // At 240 ms frames 0..=4 have arrived (the newest is 4); with a margin of 3 frames the
     // first fresh one is 8, although 5..=7 are timestamped after the request.
     let clock = ScriptClock::at(ms(240.0));
-    let left = ScriptedSource::new("/dev/left", &clock, stream(100.0, 33.3, 0, 12, L)).with_margin(3);
-    let right = ScriptedSource::new("/dev/right", &clock, stream(102.0, 33.3, 0, 12, R)).with_margin(3);
+    let left =
+        ScriptedSource::new("/dev/left", &clock, stream(100.0, 33.3, 0, 12, L)).with_margin(3);
+    let right =
+        ScriptedSource::new("/dev/right", &clock, stream(102.0, 33.3, 0, 12, R)).with_margin(3);
     let mut cam = StereoPair::new(left, right, config()).unwrap();
     let p = cam.capture().unwrap();
     assert_eq!((p.left.sequence, p.right.sequence), (8, 8));
@@ -153,7 +156,10 @@ fn a_camera_stalled_for_good_is_reported_after_the_reopens() {
     )
     .unwrap();
     let e = cam.capture().unwrap_err();
-    assert!(matches!(&e, DriverError::CameraStalled { device, .. } if device == "/dev/right"), "{e}");
+    assert!(
+        matches!(&e, DriverError::CameraStalled { device, .. } if device == "/dev/right"),
+        "{e}"
+    );
     assert_eq!(cam.right().reopen_calls, 3);
 }
 
@@ -225,7 +231,9 @@ fn settling_by_a_fixed_number_of_frames_and_giving_up_on_flicker() {
     assert!(p.left.sequence >= 5 && p.right.sequence >= 5);
     assert_eq!(cam.last_report().right.settling, 5);
 
-    let flicker: Vec<u8> = (0..40).map(|i| if i % 2 == 0 { 90 } else { 130 }).collect();
+    let flicker: Vec<u8> = (0..40u32)
+        .map(|i| if i.is_multiple_of(2) { 90 } else { 130 })
+        .collect();
     let cfg = PairingConfig {
         settle: Settle::Brightness {
             tolerance: 2.0,
@@ -241,7 +249,10 @@ fn settling_by_a_fixed_number_of_frames_and_giving_up_on_flicker() {
     )
     .unwrap();
     let e = cam.capture().unwrap_err();
-    assert!(matches!(e, DriverError::CameraNotSettled { frames: 20, .. }), "{e}");
+    assert!(
+        matches!(e, DriverError::CameraNotSettled { frames: 20, .. }),
+        "{e}"
+    );
     assert!(e.to_string().contains("power_line_hz"), "{e}");
 }
 
@@ -253,7 +264,10 @@ fn a_reopen_during_pairing_settles_again_and_pairs_afresh() {
     let mut left = brightness_stream(10.0, &[100, 100]);
     left.push(ScriptEvent::Unplug { failed_reopens: 0 });
     let restart = 12.0 + 33.3 * 15.0 + 2.0;
-    left.extend(brightness_stream(restart, &[20, 60, 100, 100, 100, 100, 100, 100, 100, 100]));
+    left.extend(brightness_stream(
+        restart,
+        &[20, 60, 100, 100, 100, 100, 100, 100, 100, 100],
+    ));
     let right = brightness_stream(12.0, &[100; 40]);
     let cfg = PairingConfig {
         settle: Settle::Brightness {
@@ -273,7 +287,11 @@ fn a_reopen_during_pairing_settles_again_and_pairs_afresh() {
     // The first pairing got the new stream's first frame (20): it is discarded, the camera
     // settles again (60, 100, 100) and the pair comes after that, never from the ramp.
     assert_eq!(p.left.image.as_raw(), &vec![100, 100]);
-    assert!(t_ms(p.left.timestamp) > restart + 3.0 * 33.3, "{:?}", p.left.timestamp);
+    assert!(
+        t_ms(p.left.timestamp) > restart + 3.0 * 33.3,
+        "{:?}",
+        p.left.timestamp
+    );
     assert_eq!(cam.last_report().left.reopened, 1);
 }
 

@@ -156,7 +156,13 @@ mod tests {
         // Auto exposure ramping up, then steady at 120 ± 0.5.
         let ramp = [20u8, 60, 90, 110, 118, 120, 121, 120];
         let steps: Vec<SettleStep> = ramp.iter().map(|&v| s.feed(&grey(v))).collect();
-        assert_eq!(steps[..6].iter().filter(|&&x| x == SettleStep::Settled).count(), 0);
+        assert_eq!(
+            steps[..6]
+                .iter()
+                .filter(|&&x| x == SettleStep::Settled)
+                .count(),
+            0
+        );
         assert_eq!(steps[6], SettleStep::Waiting); // 118, 120, 121: spread 3
         assert_eq!(steps[7], SettleStep::Settled); // 120, 121, 120
         assert_eq!(s.seen(), 8);
@@ -170,7 +176,7 @@ mod tests {
             max_frames: 10,
         });
         let last = (0..10)
-            .map(|i| s.feed(&grey(if i % 2 == 0 { 100 } else { 110 })))
+            .map(|i: u32| s.feed(&grey(if i.is_multiple_of(2) { 100 } else { 110 })))
             .last();
         assert_eq!(last, Some(SettleStep::GaveUp));
         assert!((s.spread() - 10.0).abs() < 1e-9);
@@ -182,6 +188,9 @@ mod tests {
         assert_eq!(s.feed(&grey(0)), SettleStep::Waiting);
         assert_eq!(s.feed(&grey(0)), SettleStep::Waiting);
         assert_eq!(s.feed(&grey(0)), SettleStep::Settled);
-        assert_eq!(Settler::new(Settle::Off).feed(&grey(0)), SettleStep::Settled);
+        assert_eq!(
+            Settler::new(Settle::Off).feed(&grey(0)),
+            SettleStep::Settled
+        );
     }
 }

@@ -21,7 +21,7 @@ pub fn split_side_by_side(
     sequence: u64,
 ) -> Result<(GrayImage, GrayImage), DriverError> {
     let (w, h) = image.dimensions();
-    if w % 2 != 0 || w == 0 {
+    if !w.is_multiple_of(2) || w == 0 {
         return Err(DriverError::FrameDecode {
             device: device.into(),
             sequence,
@@ -210,14 +210,16 @@ mod tests {
             sbs_frame(300.0, 0, 1, 2),
             sbs_frame(333.0, 1, 1, 2),
         ];
-        let mut cam = SideBySide::new(ScriptedSource::new("/dev/sbs", &clock, events), config())
-            .unwrap();
+        let mut cam =
+            SideBySide::new(ScriptedSource::new("/dev/sbs", &clock, events), config()).unwrap();
         let p = cam.capture().unwrap();
         assert_eq!(p.left.sequence, 0);
         assert_eq!(cam.last_report().left.reopened, 1);
 
         let odd = GrayImage::new(5, 2);
-        let e = split_side_by_side(&odd, "/dev/sbs", 9).unwrap_err().to_string();
+        let e = split_side_by_side(&odd, "/dev/sbs", 9)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("even width") && e.contains("5x2"), "{e}");
     }
 

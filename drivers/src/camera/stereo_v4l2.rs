@@ -40,7 +40,7 @@ pub fn open_v4l2_side_by_side(
     pairing: PairingConfig,
 ) -> Result<V4l2SideBySideCamera, DriverError> {
     pairing.validate()?;
-    if config.width % 2 != 0 {
+    if !config.width.is_multiple_of(2) {
         return Err(DriverError::CameraSetting {
             setting: "size".into(),
             what: format!(
