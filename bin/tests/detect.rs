@@ -121,3 +121,42 @@ fn blobs_have_no_corners_and_errors_name_the_file() {
     assert!(!ok);
     assert!(stderr.contains("tag36h11"), "{stderr}");
 }
+
+/// The JPEG with its DHT segments cut out and zero padding after EOI, as many UVC cameras
+/// send their MJPEG frames.
+fn as_camera_mjpeg(jpeg: &[u8]) -> Vec<u8> {
+    let mut out = vec![0xFF, 0xD8];
+    let mut pos = 2;
+    while jpeg[pos + 1] != 0xDA {
+        let len = usize::from(u16::from_be_bytes([jpeg[pos + 2], jpeg[pos + 3]]));
+        if jpeg[pos + 1] != 0xC4 {
+            out.extend_from_slice(&jpeg[pos..pos + 2 + len]);
+        }
+        pos += 2 + len;
+    }
+    out.extend_from_slice(&jpeg[pos..]);
+    out.extend_from_slice(&[0; 256]);
+    out
+}
+
+#[test]
+fn a_camera_frame_without_huffman_tables_is_detected() {
+    let d = scratch("mjpeg");
+    let png = d.join("tag.png");
+    tag_png(&png);
+    let img = image::open(&png).unwrap().to_luma8();
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 95)
+        .encode(img.as_raw(), 320, 240, image::ExtendedColorType::L8)
+        .unwrap();
+    let frame = d.join("frame.jpg");
+    std::fs::write(&frame, as_camera_mjpeg(&jpeg)).unwrap();
+    let (ok, stdout, stderr) = hips(&["detect", "--json", frame.to_str().unwrap()]);
+    assert!(ok, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let dets = v[0]["detections"].as_array().unwrap();
+    assert_eq!(dets.len(), 1, "{stdout}");
+    let c = &dets[0]["center"];
+    let (u, v) = (c[0].as_f64().unwrap(), c[1].as_f64().unwrap());
+    assert!((u - 139.5).abs() < 0.5 && (v - 99.5).abs() < 0.5, "({u}, {v})");
+}
