@@ -158,5 +158,8 @@ fn a_camera_frame_without_huffman_tables_is_detected() {
     assert_eq!(dets.len(), 1, "{stdout}");
     let c = &dets[0]["center"];
     let (u, v) = (c[0].as_f64().unwrap(), c[1].as_f64().unwrap());
-    assert!((u - 139.5).abs() < 0.5 && (v - 99.5).abs() < 0.5, "({u}, {v})");
+    assert!(
+        (u - 139.5).abs() < 0.5 && (v - 99.5).abs() < 0.5,
+        "({u}, {v})"
+    );
 }
