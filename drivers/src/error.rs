@@ -120,10 +120,12 @@ pub enum DriverError {
         /// What is wrong with it.
         reason: String,
     },
-    /// A move did not arrive within tolerance before its timeout.
+    /// A move did not arrive within tolerance before its timeout. The arm has been left
+    /// holding where it is (goal = present) or with torque off, as `after` says.
     #[error(
-        "move timed out after {timeout_ms} ms: joint {joint} (servo {id}) is {error_rad} rad from its goal \
-         (tolerance {tolerance_rad} rad); blocked, too slow a profile, or too tight a tolerance"
+        "move timed out after {timeout_ms} ms: joint {joint} (servo {id}) is at {present_deg:.2} deg, \
+         {error_rad} rad from its goal {goal_deg:.2} deg (tolerance {tolerance_rad} rad), load {load_percent:.1} %; \
+         {after}; blocked, too slow a profile, or too tight a tolerance"
     )]
     MoveTimeout {
         /// The timeout (ms).
@@ -136,6 +138,45 @@ pub enum DriverError {
         error_rad: f64,
         /// The tolerance (rad).
         tolerance_rad: f64,
+        /// Its goal (deg, joint convention).
+        goal_deg: f64,
+        /// Its present position (deg, joint convention).
+        present_deg: f64,
+        /// Its present load (% of the servo's maximum torque; current-based models convert).
+        load_percent: f64,
+        /// What the driver did about it: `holding where it is` or `torque turned off`.
+        after: String,
+    },
+    /// A stop was requested on the arm's stop token ([`hips::hardware::StopToken`]); the move
+    /// was refused or cut short, and the arm held (or went limp, as asked).
+    #[error("stopped on request: {after}; the arm is at {joints_deg:.1?} deg")]
+    Stopped {
+        /// Joint angles where the arm stopped (deg, joint convention), or empty if they could
+        /// not be read.
+        joints_deg: Vec<f64>,
+        /// `holding where it is` or `torque turned off`.
+        after: String,
+    },
+    /// A joint's load stayed above the `[safety]` threshold during a move: protective stop.
+    #[error(
+        "protective stop: joint {joint} (servo {id}) load {load_percent:.1} % stayed above \
+         {limit_percent:.1} % for {over_ms} ms at {present_deg:.2} deg; {after}"
+    )]
+    Overload {
+        /// The joint.
+        joint: String,
+        /// Its servo id.
+        id: u8,
+        /// Its load at the stop (%).
+        load_percent: f64,
+        /// The threshold (%).
+        limit_percent: f64,
+        /// How long it was over (ms).
+        over_ms: u64,
+        /// Where it stopped (deg).
+        present_deg: f64,
+        /// `holding where it is` or `torque turned off`.
+        after: String,
     },
     /// A register name or address that the driver does not know.
     #[error("unknown register {name:?} (see `hips servo read --help` for names)")]

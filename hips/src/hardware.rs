@@ -9,12 +9,94 @@
 //! [`std::time::Duration`]; pixels per `docs/conventions.md` (0-based, (0,0) the centre of the
 //! top-left pixel, x right, y down).
 
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 use image::GrayImage;
 use nalgebra::Vector2;
 
+/// How hard a stop has been asked for, in increasing order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum StopLevel {
+    /// Nothing asked: moves may run.
+    Run,
+    /// Stop: hold the present position (goal = present), torque stays on, refuse new moves.
+    Hold,
+    /// Stop now: turn torque off on every joint, refuse new moves.
+    TorqueOff,
+}
+
+/// A request to stop motion, shared between whoever asks (a signal handler, another thread, a
+/// test) and the arm driver that acts on it. Cloning gives another handle on the same request;
+/// checking it is one atomic load, cheap enough for every bus poll.
+///
+/// A request only rises (`Run` → `Hold` → `TorqueOff`); [`StopToken::reset`] is for tests and
+/// for a command that has dealt with the stop and wants to move again on purpose.
+#[derive(Debug, Clone, Default)]
+pub struct StopToken(Arc<AtomicU8>);
+
+const LEVEL_HOLD: u8 = 1;
+const LEVEL_TORQUE_OFF: u8 = 2;
+/// Torque off asked and done by the driver.
+const LEVEL_TORQUE_OFF_DONE: u8 = 3;
+
+impl StopToken {
+    /// A fresh token, not stopped.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Ask every arm holding this token to stop and hold where it is.
+    pub fn request_hold(&self) {
+        self.0.fetch_max(LEVEL_HOLD, Ordering::SeqCst);
+    }
+
+    /// Ask every arm holding this token to turn torque off now.
+    pub fn request_torque_off(&self) {
+        self.0.fetch_max(LEVEL_TORQUE_OFF, Ordering::SeqCst);
+    }
+
+    /// What has been asked.
+    pub fn level(&self) -> StopLevel {
+        match self.0.load(Ordering::SeqCst) {
+            0 => StopLevel::Run,
+            LEVEL_HOLD => StopLevel::Hold,
+            _ => StopLevel::TorqueOff,
+        }
+    }
+
+    /// Whether any stop has been asked.
+    pub fn is_requested(&self) -> bool {
+        self.level() != StopLevel::Run
+    }
+
+    /// A driver calls this after it has turned torque off for a [`StopLevel::TorqueOff`]
+    /// request, so the asker (a signal handler waiting to exit) knows it may go.
+    pub fn confirm_torque_off(&self) {
+        self.0.fetch_max(LEVEL_TORQUE_OFF_DONE, Ordering::SeqCst);
+    }
+
+    /// Whether a driver has confirmed the torque-off.
+    pub fn torque_off_confirmed(&self) -> bool {
+        self.0.load(Ordering::SeqCst) >= LEVEL_TORQUE_OFF_DONE
+    }
+
+    /// Back to [`StopLevel::Run`].
+    pub fn reset(&self) {
+        self.0.store(0, Ordering::SeqCst);
+    }
+}
+
 /// A serial arm that can be read and commanded in joint space.
+///
+/// Stopping: every arm is given a [`StopToken`] ([`Arm::set_stop_token`]). A driver checks it
+/// before sending a goal (a requested stop refuses the move, nothing sent) and at every poll of
+/// a running move, at most 50 ms apart: on [`StopLevel::Hold`] it writes goal = present
+/// position and returns an error; on [`StopLevel::TorqueOff`] it turns torque off, calls
+/// [`StopToken::confirm_torque_off`] and returns an error. The caller that owns the token
+/// knows why the move failed, so no shared error type is needed. A driver dropped without a
+/// shutdown holds its joints (no goal left in flight).
 pub trait Arm {
     /// The error type of this arm's driver.
     type Error: std::error::Error + Send + Sync + 'static;
@@ -26,13 +108,20 @@ pub trait Arm {
     fn read_joints(&mut self) -> Result<Vec<f64>, Self::Error>;
 
     /// Command a move to `goal_rad` and block until the arm has arrived within the driver's
-    /// tolerance, or until `timeout` has passed (an error). Returns the joint angles read at
-    /// rest after the move (rad). A driver refuses goals outside its joint limits before
-    /// anything is sent.
+    /// tolerance, or until `timeout` has passed (an error), or until the stop token asks for a
+    /// stop (an error, the arm held or limp as asked). Returns the joint angles read at rest
+    /// after the move (rad). A driver refuses goals outside its joint limits before anything
+    /// is sent. An arm that times out is left holding where it is.
     fn move_to(&mut self, goal_rad: &[f64], timeout: Duration) -> Result<Vec<f64>, Self::Error>;
 
-    /// Stop all motion and hold the present position.
+    /// Stop all motion and hold the present position (goal = present).
     fn stop(&mut self) -> Result<(), Self::Error>;
+
+    /// Turn torque off on every joint (the arm goes limp; it may fall under gravity).
+    fn torque_off(&mut self) -> Result<(), Self::Error>;
+
+    /// Watch `token` from now on (replacing any earlier token). See the trait docs.
+    fn set_stop_token(&mut self, token: StopToken);
 }
 
 /// One grayscale frame from one camera.
@@ -91,4 +180,24 @@ pub trait FiducialTracker {
         image: &GrayImage,
         predicted_px: Option<Vector2<f64>>,
     ) -> Result<Option<Detection>, Self::Error>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stop_request_only_rises_and_is_shared_by_clones() {
+        let t = StopToken::new();
+        let other = t.clone();
+        assert_eq!(t.level(), StopLevel::Run);
+        other.request_torque_off();
+        t.request_hold();
+        assert_eq!(t.level(), StopLevel::TorqueOff);
+        assert!(!t.torque_off_confirmed());
+        other.confirm_torque_off();
+        assert!(t.torque_off_confirmed() && t.level() == StopLevel::TorqueOff);
+        t.reset();
+        assert!(!other.is_requested());
+    }
 }

@@ -72,6 +72,10 @@ impl Arm for MockArm {
     fn stop(&mut self) -> std::result::Result<(), MockError> {
         Ok(())
     }
+    fn torque_off(&mut self) -> std::result::Result<(), MockError> {
+        Ok(())
+    }
+    fn set_stop_token(&mut self, _token: crate::hardware::StopToken) {}
 }
 
 struct MockCameras;
@@ -489,6 +493,10 @@ impl Arm for NanReading {
     fn stop(&mut self) -> std::result::Result<(), MockError> {
         Ok(())
     }
+    fn torque_off(&mut self) -> std::result::Result<(), MockError> {
+        Ok(())
+    }
+    fn set_stop_token(&mut self, _token: crate::hardware::StopToken) {}
 }
 
 #[test]

@@ -188,6 +188,16 @@ impl<A: Arm, K: Kinematics> Arm for SafeArm<A, K> {
     fn stop(&mut self) -> Result<()> {
         self.arm.stop().map_err(hardware("stopping"))
     }
+
+    fn torque_off(&mut self) -> Result<()> {
+        self.arm
+            .torque_off()
+            .map_err(hardware("turning torque off"))
+    }
+
+    fn set_stop_token(&mut self, token: crate::hardware::StopToken) {
+        self.arm.set_stop_token(token);
+    }
 }
 
 #[cfg(test)]
@@ -218,6 +228,10 @@ mod tests {
         fn stop(&mut self) -> std::result::Result<(), Never> {
             Ok(())
         }
+        fn torque_off(&mut self) -> std::result::Result<(), Never> {
+            Ok(())
+        }
+        fn set_stop_token(&mut self, _token: crate::hardware::StopToken) {}
     }
 
     /// A planar gantry: the fiducial is at (q0, q1, 0).

@@ -8,6 +8,12 @@ use thiserror::Error;
 /// reported as such). Modules add their variants here.
 #[derive(Debug, Error)]
 pub enum MockError {
+    /// A move refused because a stop was requested on the arm's stop token.
+    #[error("stopped on request; the arm is at {joints_rad:?} rad")]
+    Stopped {
+        /// Joint angles where the arm stopped (rad).
+        joints_rad: Vec<f64>,
+    },
     /// A fault injected on purpose by a test or a fault plan.
     #[error("injected fault: {0}")]
     Injected(String),

@@ -21,7 +21,7 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use hips::hardware::Arm;
+use hips::hardware::{Arm, StopLevel, StopToken};
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -138,6 +138,8 @@ pub struct SimArm<K: TruthKinematics> {
     moves: usize,
     fail_next_read: bool,
     handle: TruthHandle,
+    stop: StopToken,
+    torque: bool,
 }
 
 fn check_len(what: &str, expected: usize, got: usize) -> Result<(), MockError> {
@@ -215,6 +217,8 @@ impl<K: TruthKinematics> SimArm<K> {
             moves: 0,
             fail_next_read: false,
             handle: TruthHandle::default(),
+            stop: StopToken::new(),
+            torque: true,
         };
         arm.handle.publish(arm.truth_link_angles());
         Ok(arm)
@@ -341,6 +345,18 @@ impl<K: TruthKinematics> Arm for SimArm<K> {
     }
 
     fn move_to(&mut self, goal_rad: &[f64], timeout: Duration) -> Result<Vec<f64>, MockError> {
+        if self.stop.is_requested() {
+            if self.stop.level() == StopLevel::TorqueOff {
+                self.torque = false;
+                self.stop.confirm_torque_off();
+            }
+            return Err(MockError::Stopped {
+                joints_rad: self.reading(),
+            });
+        }
+        if !self.torque {
+            return Err(MockError::Injected("torque is off".into()));
+        }
         let move_index = self.moves;
         self.moves += 1;
         self.check_goal(goal_rad)?;
@@ -410,6 +426,18 @@ impl<K: TruthKinematics> Arm for SimArm<K> {
 
     fn stop(&mut self) -> Result<(), MockError> {
         Ok(())
+    }
+
+    /// The simulated arm goes limp in name only (it has no gravity model for a fall); further
+    /// moves are refused.
+    fn torque_off(&mut self) -> Result<(), MockError> {
+        self.torque = false;
+        Ok(())
+    }
+
+    /// Moves are instantaneous in simulated time, so the token is checked before each move.
+    fn set_stop_token(&mut self, token: StopToken) {
+        self.stop = token;
     }
 }
 

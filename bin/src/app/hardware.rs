@@ -33,7 +33,7 @@ use drivers::dynamixel::{ArmConfig, Direction, DynamixelArm, JointConfig, Model}
 use drivers::DriverError;
 use hips::camera::CameraModel;
 use hips::chain_kinematics::ChainKinematics;
-use hips::hardware::{Arm, Detection, FiducialTracker, StereoCamera, StereoFrame};
+use hips::hardware::{Arm, Detection, FiducialTracker, StereoCamera, StereoFrame, StopToken};
 use hips::hips_loop::{HipsLoop, LoopSettings};
 use hips::kinematics::Chain;
 use image::GrayImage;
@@ -134,6 +134,21 @@ impl Arm for RigArm {
             RigArmDriver::Dynamixel(a) => a.stop()?,
         }
         Ok(())
+    }
+
+    fn torque_off(&mut self) -> Result<(), HardwareError> {
+        match &mut self.driver {
+            RigArmDriver::Mock(a) => a.torque_off()?,
+            RigArmDriver::Dynamixel(a) => a.torque_off()?,
+        }
+        Ok(())
+    }
+
+    fn set_stop_token(&mut self, token: StopToken) {
+        match &mut self.driver {
+            RigArmDriver::Mock(a) => a.set_stop_token(token),
+            RigArmDriver::Dynamixel(a) => a.set_stop_token(token),
+        }
     }
 }
 

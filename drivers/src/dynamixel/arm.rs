@@ -7,15 +7,25 @@
 //! Moving..Present Position until arrival. A reply with the alert bit stops commanding: the
 //! driver reads Hardware Error Status, holds the other servos and reports the servo and bits;
 //! only [`DynamixelArm::reboot`] clears it.
+//!
+//! Stopping (see [`hips::hardware::Arm`]): the move loop checks the arm's [`StopToken`] at
+//! every poll (`poll_interval` ≤ 50 ms) and holds or turns torque off; a keeper thread
+//! ([`super::keeper`]) feeds Bus Watchdog (98) and acts on the token while no move runs. A
+//! move that times out or overloads leaves the arm as [`ArmConfig::on_fault`] says. Dropping
+//! the arm holds every joint, disarms the watchdog and turns torque off where the config says
+//! that is safe. Connect and reconfiguration are in [`super::setup`], the move loop in
+//! [`super::motion`].
 
 use std::fmt;
-use std::time::{Duration, Instant};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+
+use hips::hardware::{StopLevel, StopToken};
 
 use super::config::ArmConfig;
 use super::faults::describe_hardware_error;
-use super::latency::latency_timer;
+use super::keeper::{self, Keeper};
 use super::link::{Reply, ServoLink};
-use super::model::model_name;
 use super::registers as reg;
 use crate::DriverError;
 
@@ -56,6 +66,12 @@ pub enum BusWarning {
         /// Servo id.
         id: u8,
     },
+    /// Bus Watchdog had tripped (register 98 read −1): a host stopped talking to the servo
+    /// with torque on. Connect cleared it.
+    WatchdogTripped {
+        /// Servo id.
+        id: u8,
+    },
 }
 
 impl fmt::Display for BusWarning {
@@ -74,6 +90,10 @@ impl fmt::Display for BusWarning {
                 f,
                 "servo {id}: Drive Mode reverse bit is set; the joint direction in the config applies on top of it"
             ),
+            Self::WatchdogTripped { id } => write!(
+                f,
+                "servo {id}: Bus Watchdog had tripped (an earlier host stopped talking with torque on); cleared"
+            ),
         }
     }
 }
@@ -85,6 +105,9 @@ pub struct ConnectReport {
     pub servos: Vec<ServoInfo>,
     /// Things to fix.
     pub warnings: Vec<BusWarning>,
+    /// What connect wrote to the servos' EEPROM (position, current, PWM, velocity limits), one
+    /// line each, for the user to see.
+    pub written: Vec<String>,
 }
 
 /// State of one joint from one sync read.
@@ -100,6 +123,8 @@ pub struct JointState {
     pub velocity: f64,
     /// Present Load / Current register (raw, model dependent).
     pub load_raw: i16,
+    /// Load (% of the servo's maximum; see [`super::model::Model::load_percent`]).
+    pub load_percent: f64,
 }
 
 /// A servo fault that stopped commanding.
@@ -112,7 +137,7 @@ pub struct ServoFault {
 }
 
 impl ServoFault {
-    fn error(self) -> DriverError {
+    pub(super) fn error(self) -> DriverError {
         DriverError::HardwareError {
             id: self.id,
             bits: self.bits,
@@ -124,134 +149,98 @@ impl ServoFault {
 /// A connected Dynamixel arm.
 #[derive(Debug)]
 pub struct DynamixelArm {
-    link: ServoLink,
-    config: ArmConfig,
-    report: ConnectReport,
-    fault: Option<ServoFault>,
+    pub(super) link: Arc<Mutex<ServoLink>>,
+    pub(super) config: ArmConfig,
+    pub(super) report: ConnectReport,
+    pub(super) fault: Option<ServoFault>,
+    /// Current Limit register (38) per joint, for load in % on current-sensing models.
+    pub(super) current_limit_raw: Vec<i64>,
+    pub(super) stop: Arc<Mutex<StopToken>>,
+    pub(super) keeper: Option<Keeper>,
+    /// Set once shutdown has run, so drop does not repeat it.
+    pub(super) finished: bool,
 }
 
-fn read_u(r: &Reply<Vec<u8>>) -> i64 {
+pub(super) fn read_u(r: &Reply<Vec<u8>>) -> i64 {
     reg::decode(&r.data)
 }
 
 impl DynamixelArm {
     /// Open the port and bring the servos up (see the module docs). Fails before torque is
-    /// turned on if a servo is missing, of the wrong model, or in hardware error.
+    /// turned on if a servo is missing, of the wrong model, in hardware error, or set up
+    /// differently from what the config expects (Homing Offset, Shutdown).
     pub fn connect(config: ArmConfig) -> Result<Self, DriverError> {
         config.validate()?;
         let link = ServoLink::open(&config.port, config.baud, config.link)?;
+        let n = config.joints.len();
         let mut arm = Self {
-            link,
+            link: Arc::new(Mutex::new(link)),
             config,
             report: ConnectReport::default(),
             fault: None,
+            current_limit_raw: vec![0; n],
+            stop: Arc::new(Mutex::new(StopToken::new())),
+            keeper: None,
+            finished: true,
         };
         arm.bring_up()?;
+        arm.finished = false;
+        arm.keeper = Some(Keeper::start(
+            arm.link.clone(),
+            arm.ids(),
+            arm.stop.clone(),
+            keeper::feed_interval(&arm.config),
+        ));
         Ok(arm)
     }
 
-    fn read_reg(&mut self, id: u8, r: reg::Register) -> Result<i64, DriverError> {
-        let reply = self.link.read(id, r.address, r.size, r.name)?;
+    /// The bus, locked (the keeper thread shares it).
+    pub(super) fn bus(&self) -> MutexGuard<'_, ServoLink> {
+        keeper::lock(&self.link)
+    }
+
+    /// The stop token in force.
+    pub fn stop_token(&self) -> StopToken {
+        self.stop
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
+    }
+
+    pub(super) fn read_reg(&mut self, id: u8, r: reg::Register) -> Result<i64, DriverError> {
+        let reply = self.bus().read(id, r.address, r.size, r.name)?;
         if reply.alert {
             return Err(self.on_alert(id));
         }
         Ok(read_u(&reply))
     }
 
-    fn write_reg(&mut self, id: u8, r: reg::Register, value: i64) -> Result<(), DriverError> {
+    pub(super) fn write_reg(
+        &mut self,
+        id: u8,
+        r: reg::Register,
+        value: i64,
+    ) -> Result<(), DriverError> {
         let bytes = reg::encode(value, r.size).ok_or_else(|| DriverError::Config {
             field: r.name.to_string(),
             reason: format!("{value} does not fit in {} bytes", r.size),
         })?;
-        let reply = self.link.write(id, r.address, &bytes, r.name)?;
+        let reply = self.bus().write(id, r.address, &bytes, r.name)?;
         if reply.alert {
             return Err(self.on_alert(id));
         }
         Ok(())
     }
 
-    fn bring_up(&mut self) -> Result<(), DriverError> {
-        if let Some(t) = latency_timer(&self.config.port) {
-            if t.value > Duration::from_millis(1) {
-                self.warn(BusWarning::LatencyTimer {
-                    value_ms: t.value.as_millis() as u64,
-                    fix: t.fix(),
-                });
-            }
-        }
-        let joints = self.config.joints.clone();
-        for j in &joints {
-            let ping = self.link.ping(j.id)?;
-            if ping.model_number != j.model.number() {
-                return Err(DriverError::ModelMismatch {
-                    joint: j.name.clone(),
-                    id: j.id,
-                    expected: j.model.name().to_string(),
-                    found: model_name(ping.model_number),
-                    found_number: ping.model_number,
-                });
-            }
-            if ping.alert {
-                return Err(self.on_alert(j.id));
-            }
-            let delay_us = self.read_reg(j.id, reg::RETURN_DELAY_TIME)? as u32 * 2;
-            if delay_us != 0 {
-                self.warn(BusWarning::ReturnDelay { id: j.id, delay_us });
-            }
-            self.report.servos.push(ServoInfo {
-                joint: j.name.clone(),
-                id: j.id,
-                model_number: ping.model_number,
-                firmware: ping.firmware,
-                return_delay_us: delay_us,
-            });
-            // EEPROM settings need torque off; only touch them when they differ.
-            let drive_mode = self.read_reg(j.id, reg::DRIVE_MODE)?;
-            let mode = self.read_reg(j.id, reg::OPERATING_MODE)?;
-            let (lo, hi) = j.limit_counts();
-            let limits_differ = j.write_position_limits
-                && (self.read_reg(j.id, reg::MIN_POSITION_LIMIT)? != i64::from(lo)
-                    || self.read_reg(j.id, reg::MAX_POSITION_LIMIT)? != i64::from(hi));
-            if drive_mode & 0x01 != 0 {
-                self.warn(BusWarning::ReverseDriveMode { id: j.id });
-            }
-            let time_based = drive_mode & 0x04 != 0;
-            if mode != 3 || limits_differ || time_based {
-                self.write_reg(j.id, reg::TORQUE_ENABLE, 0)?;
-                if mode != 3 {
-                    self.write_reg(j.id, reg::OPERATING_MODE, 3)?;
-                }
-                if time_based {
-                    // Profiles are velocity based in this driver (units rad/s, not ms).
-                    self.write_reg(j.id, reg::DRIVE_MODE, drive_mode & !0x04)?;
-                }
-                if limits_differ {
-                    self.write_reg(j.id, reg::MIN_POSITION_LIMIT, i64::from(lo))?;
-                    self.write_reg(j.id, reg::MAX_POSITION_LIMIT, i64::from(hi))?;
-                }
-            }
-        }
-        let ids = self.ids();
-        let pv = self.config.profile_velocity_units();
-        let pa = self.config.profile_acceleration_units();
-        for &id in &ids {
-            self.write_reg(id, reg::PROFILE_VELOCITY, i64::from(pv))?;
-            self.write_reg(id, reg::PROFILE_ACCELERATION, i64::from(pa))?;
-            self.write_reg(id, reg::TORQUE_ENABLE, 1)?;
-        }
-        self.read_state()?;
-        Ok(())
-    }
-
-    fn warn(&mut self, w: BusWarning) {
+    pub(super) fn warn(&mut self, w: BusWarning) {
         tracing::warn!("{w}");
         self.report.warnings.push(w);
     }
 
     /// Record a fault from servo `id`'s alert bit: read its Hardware Error Status, hold the
     /// arm, and return the error to report.
-    fn on_alert(&mut self, id: u8) -> DriverError {
-        let bits = match self.link.read(
+    pub(super) fn on_alert(&mut self, id: u8) -> DriverError {
+        let bits = match self.bus().read(
             id,
             reg::HARDWARE_ERROR_STATUS.address,
             1,
@@ -286,9 +275,9 @@ impl DynamixelArm {
         self.fault
     }
 
-    /// The bus, for diagnostics.
-    pub fn link_mut(&mut self) -> &mut ServoLink {
-        &mut self.link
+    /// The bus, for diagnostics (locked while the guard lives; the keeper thread waits).
+    pub fn link_mut(&mut self) -> MutexGuard<'_, ServoLink> {
+        self.bus()
     }
 
     /// One sync read of every joint's state. An alert bit turns into
@@ -296,7 +285,7 @@ impl DynamixelArm {
     pub fn read_state(&mut self) -> Result<Vec<JointState>, DriverError> {
         let ids = self.ids();
         let replies =
-            self.link
+            self.bus()
                 .sync_read(&ids, reg::MOVING.address, 14, "moving..present_position")?;
         if let Some(r) = replies.iter().find(|r| r.alert) {
             let err = self.on_alert(r.id);
@@ -308,7 +297,8 @@ impl DynamixelArm {
         Ok(replies
             .iter()
             .zip(&self.config.joints)
-            .map(|(r, j)| {
+            .zip(&self.current_limit_raw)
+            .map(|((r, j), &limit)| {
                 let d = &r.data;
                 let counts = i32::from_le_bytes([d[10], d[11], d[12], d[13]]);
                 let vel_units = i32::from_le_bytes([d[6], d[7], d[8], d[9]]);
@@ -320,6 +310,9 @@ impl DynamixelArm {
                         * f64::from(vel_units)
                         * super::config::PROFILE_VELOCITY_UNIT,
                     load_raw: i16::from_le_bytes([d[4], d[5]]),
+                    load_percent: j
+                        .model
+                        .load_percent(i16::from_le_bytes([d[4], d[5]]), limit),
                 }
             })
             .collect())
@@ -373,7 +366,7 @@ impl DynamixelArm {
             .zip(counts)
             .map(|(id, c)| (id, c.to_le_bytes().to_vec()))
             .collect();
-        self.link.sync_write(
+        self.bus().sync_write(
             reg::GOAL_POSITION.address,
             4,
             &data,
@@ -389,72 +382,48 @@ impl DynamixelArm {
         Ok(())
     }
 
-    /// Reboot servo `id` (clears its hardware error), then restore its profile and torque.
-    /// Only on request: a fault never reboots by itself.
-    pub fn reboot(&mut self, id: u8) -> Result<(), DriverError> {
-        if !self.ids().contains(&id) {
-            return Err(DriverError::Config {
-                field: "id".into(),
-                reason: format!("servo {id} is not in this arm"),
-            });
-        }
-        self.link.reboot(id)?;
-        // A real servo needs a moment to restart before it answers again.
-        let deadline = Instant::now() + Duration::from_secs(2);
-        loop {
-            match self.link.ping(id) {
-                Ok(_) => break,
-                Err(e) if Instant::now() >= deadline => return Err(e),
-                Err(_) => std::thread::sleep(Duration::from_millis(50)),
-            }
-        }
-        if self.fault.is_some_and(|f| f.id == id) {
-            self.fault = None;
-        }
-        self.write_reg(
-            id,
-            reg::PROFILE_VELOCITY,
-            i64::from(self.config.profile_velocity_units()),
-        )?;
-        self.write_reg(
-            id,
-            reg::PROFILE_ACCELERATION,
-            i64::from(self.config.profile_acceleration_units()),
-        )?;
-        self.write_reg(id, reg::TORQUE_ENABLE, 1)
-    }
-
     /// Hold every servo where it is (goal = present position).
     pub fn hold(&mut self) -> Result<(), DriverError> {
         let ids = self.ids();
-        let replies = self.link.sync_read(
-            &ids,
-            reg::PRESENT_POSITION.address,
-            4,
-            reg::PRESENT_POSITION.name,
-        )?;
-        let data: Vec<(u8, Vec<u8>)> = replies.into_iter().map(|r| (r.id, r.data)).collect();
-        self.link.sync_write(
-            reg::GOAL_POSITION.address,
-            4,
-            &data,
-            reg::GOAL_POSITION.name,
-        )
+        keeper::hold(&mut self.bus(), &ids)
     }
 
-    /// Stop and hold, then turn torque off on the joints whose config says that is safe.
-    /// Joints that would fall keep torque on.
+    /// Stop and hold, disarm Bus Watchdog, then turn torque off on the joints whose config
+    /// says that is safe (joints that would fall keep torque on). Dropping the arm does the
+    /// same; this form reports errors.
     pub fn shutdown(mut self) -> Result<(), DriverError> {
+        self.finish()
+    }
+
+    fn finish(&mut self) -> Result<(), DriverError> {
+        if self.finished {
+            return Ok(());
+        }
+        self.finished = true;
+        if let Some(k) = self.keeper.take() {
+            k.stop();
+        }
         let held = self.hold();
         let mut first_err = held.err();
         for j in self.config.joints.clone() {
+            let mut bus = self.bus();
+            let disarm = bus.write(
+                j.id,
+                reg::BUS_WATCHDOG.address,
+                &[0],
+                reg::BUS_WATCHDOG.name,
+            );
+            if let Err(e) = disarm {
+                first_err.get_or_insert(e);
+            }
             if j.torque_off_on_shutdown {
-                if let Err(e) = self.link.write(
+                let off = bus.write(
                     j.id,
                     reg::TORQUE_ENABLE.address,
                     &[0],
                     reg::TORQUE_ENABLE.name,
-                ) {
+                );
+                if let Err(e) = off {
                     first_err.get_or_insert(e);
                 }
             }
@@ -462,36 +431,39 @@ impl DynamixelArm {
         first_err.map_or(Ok(()), Err)
     }
 
-    fn wait_arrival(&mut self, goal: &[i32], timeout: Duration) -> Result<Vec<f64>, DriverError> {
-        let start = Instant::now();
-        let tol = self.config.tolerance;
-        loop {
-            let state = self.read_state()?;
-            let errors: Vec<f64> = state
-                .iter()
-                .zip(goal)
-                .zip(&self.config.joints)
-                .map(|((s, &g), j)| (f64::from(s.counts - g) * j.rad_per_count()).abs())
-                .collect();
-            if errors.iter().all(|&e| e <= tol) && state.iter().all(|s| !s.moving) {
-                return Ok(state.iter().map(|s| s.position).collect());
+    /// Act on a stop request now: hold, or turn torque off (and confirm it on the token).
+    /// Returns the error a move reports.
+    pub(super) fn stop_now(&mut self, token: &StopToken) -> DriverError {
+        let ids = self.ids();
+        let after = if token.level() == StopLevel::TorqueOff {
+            let r = keeper::torque_off(&mut self.bus(), &ids);
+            token.confirm_torque_off();
+            if let Err(e) = r {
+                return e;
             }
-            if start.elapsed() >= timeout {
-                let (k, &e) = errors
-                    .iter()
-                    .enumerate()
-                    .max_by(|a, b| a.1.total_cmp(b.1))
-                    .unwrap_or((0, &0.0));
-                let j = &self.config.joints[k];
-                return Err(DriverError::MoveTimeout {
-                    timeout_ms: timeout.as_millis() as u64,
-                    joint: j.name.clone(),
-                    id: j.id,
-                    error_rad: e,
-                    tolerance_rad: tol,
-                });
+            "torque turned off"
+        } else {
+            if let Err(e) = self.hold() {
+                return e;
             }
-            std::thread::sleep(self.config.poll_interval);
+            "holding where it is"
+        };
+        let joints_deg = self
+            .read_state()
+            .map(|s| s.iter().map(|j| j.position.to_degrees()).collect())
+            .unwrap_or_default();
+        DriverError::Stopped {
+            joints_deg,
+            after: after.into(),
+        }
+    }
+}
+
+impl Drop for DynamixelArm {
+    /// Hold, disarm the watchdog, torque off where safe (see [`DynamixelArm::shutdown`]).
+    fn drop(&mut self) {
+        if let Err(e) = self.finish() {
+            tracing::warn!("closing the arm: {e}");
         }
     }
 }
@@ -508,15 +480,31 @@ impl hips::hardware::Arm for DynamixelArm {
     }
 
     fn move_to(&mut self, goal_rad: &[f64], timeout: Duration) -> Result<Vec<f64>, DriverError> {
+        let token = self.stop_token();
+        if token.is_requested() {
+            return Err(self.stop_now(&token));
+        }
         if let Some(f) = self.fault {
             return Err(f.error());
         }
         let counts = self.goal_counts(goal_rad)?;
         self.command(goal_rad)?;
-        self.wait_arrival(&counts, timeout)
+        self.wait_arrival(goal_rad, &counts, timeout, &token)
     }
 
     fn stop(&mut self) -> Result<(), DriverError> {
         self.hold()
+    }
+
+    fn torque_off(&mut self) -> Result<(), DriverError> {
+        let ids = self.ids();
+        keeper::torque_off(&mut self.bus(), &ids)
+    }
+
+    fn set_stop_token(&mut self, token: StopToken) {
+        *self
+            .stop
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = token;
     }
 }

@@ -50,11 +50,17 @@ pub struct JointConfig {
     pub write_position_limits: bool,
     /// Whether turning torque off on shutdown is safe (the joint does not fall under gravity).
     pub torque_off_on_shutdown: bool,
+    /// The Homing Offset (register 20, counts) the servo must have; connect refuses another
+    /// value, which would silently shift the joint.
+    pub homing_offset_counts: i32,
+    /// The Shutdown bits (register 63) the servo must have, `None` to accept any. X-series
+    /// ship with 0x34 (overload, electrical shock, overheating).
+    pub shutdown_bits: Option<u8>,
 }
 
 impl JointConfig {
-    /// A joint with centre zero, forward direction, ±π/2 limits, servo limits untouched and
-    /// torque kept on at shutdown.
+    /// A joint with centre zero, forward direction, ±π/2 limits written into the servo's own
+    /// position limits, Homing Offset 0 and torque kept on at shutdown.
     pub fn new(name: &str, id: u8, model: Model) -> Self {
         Self {
             name: name.to_string(),
@@ -64,8 +70,10 @@ impl JointConfig {
             zero_counts: 2048,
             min: -std::f64::consts::FRAC_PI_2,
             max: std::f64::consts::FRAC_PI_2,
-            write_position_limits: false,
+            write_position_limits: true,
             torque_off_on_shutdown: false,
+            homing_offset_counts: 0,
+            shutdown_bits: None,
         }
     }
 
@@ -110,9 +118,53 @@ pub struct ArmConfig {
     pub tolerance: f64,
     /// Reply timeout and retries.
     pub link: LinkOptions,
-    /// Wait between state reads while a move runs.
+    /// Wait between state reads while a move runs (at most 50 ms: a stop request is acted on
+    /// at the next poll).
     pub poll_interval: Duration,
+    /// Bus Watchdog (register 98) while torque is on: a servo that hears no instruction packet
+    /// for this long stops. Rounded to the register's 20 ms unit (1..=127 units); `None` off.
+    pub bus_watchdog: Option<Duration>,
+    /// What a move that times out or overloads leaves behind.
+    pub on_fault: FaultAction,
+    /// Protective stop: a joint whose load (% of the servo's maximum, see
+    /// [`super::model::Model::load_percent`]) stays above this for longer than
+    /// `overload_time` during a move stops the arm. `None` does not watch.
+    pub max_load_percent: Option<f64>,
+    /// How long a load may stay above `max_load_percent` before the protective stop.
+    pub overload_time: Duration,
+    /// Current Limit (register 38, EEPROM) written at connect (A); models without the register
+    /// (XL430) skip it. `None` leaves the servo's value.
+    pub current_limit_a: Option<f64>,
+    /// PWM Limit (register 36, EEPROM) written at connect (% of the supply voltage).
+    pub pwm_limit_percent: Option<f64>,
+    /// Velocity Limit (register 44, EEPROM) written at connect (rad/s at the shaft).
+    pub velocity_limit: Option<f64>,
 }
+
+/// What the driver leaves a servo in after a move timed out or overloaded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FaultAction {
+    /// Goal = present position: the servo stops pushing toward the goal, torque stays on.
+    #[default]
+    Hold,
+    /// Torque off on every joint.
+    TorqueOff,
+}
+
+impl FaultAction {
+    /// For messages: `holding where it is` / `torque turned off`.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Hold => "holding where it is",
+            Self::TorqueOff => "torque turned off",
+        }
+    }
+}
+
+/// Bus Watchdog unit (register 98).
+pub const BUS_WATCHDOG_UNIT: Duration = Duration::from_millis(20);
+/// PWM Limit unit (% of the supply voltage).
+pub const PWM_LIMIT_UNIT_PERCENT: f64 = 0.113;
 
 /// Profile Velocity register unit (rad/s): 0.229 rev/min.
 pub const PROFILE_VELOCITY_UNIT: f64 = 0.229 * TAU / 60.0;
@@ -121,7 +173,8 @@ pub const PROFILE_ACCELERATION_UNIT: f64 = 214.577 * TAU / 3600.0;
 
 impl ArmConfig {
     /// A config with the given joints and defaults: 1 Mbps, 1 rad/s, 5 rad/s², tolerance
-    /// 2 counts (≈ 3 mrad), 34 ms reply timeout, 2 retries, 5 ms poll.
+    /// 2 counts (≈ 3 mrad), 34 ms reply timeout, 2 retries, 5 ms poll, Bus Watchdog 100 ms,
+    /// hold after a fault, no load watch, EEPROM limits untouched.
     pub fn new(port: impl Into<PathBuf>, joints: Vec<JointConfig>) -> Self {
         Self {
             port: port.into(),
@@ -132,7 +185,29 @@ impl ArmConfig {
             tolerance: 2.0 * TAU / 4096.0,
             link: LinkOptions::default(),
             poll_interval: Duration::from_millis(5),
+            bus_watchdog: Some(Duration::from_millis(100)),
+            on_fault: FaultAction::Hold,
+            max_load_percent: None,
+            overload_time: Duration::from_millis(200),
+            current_limit_a: None,
+            pwm_limit_percent: None,
+            velocity_limit: None,
         }
+    }
+
+    /// Bus Watchdog register value (20 ms units, 1..=127), or 0 when off.
+    pub fn bus_watchdog_units(&self) -> u8 {
+        self.bus_watchdog.map_or(0, |d| {
+            (d.as_secs_f64() / BUS_WATCHDOG_UNIT.as_secs_f64())
+                .round()
+                .clamp(1.0, 127.0) as u8
+        })
+    }
+
+    /// Velocity Limit register value for `velocity_limit`, if set.
+    pub fn velocity_limit_units(&self) -> Option<i64> {
+        self.velocity_limit
+            .map(|v| (v / PROFILE_VELOCITY_UNIT).round() as i64)
     }
 
     /// Profile Velocity register value (at least 1: 0 would mean "unlimited").
@@ -140,9 +215,9 @@ impl ArmConfig {
         ((self.profile_velocity / PROFILE_VELOCITY_UNIT).round() as u32).max(1)
     }
 
-    /// Profile Acceleration register value (0 = unlimited).
+    /// Profile Acceleration register value (at least 1: 0 would mean "unlimited").
     pub fn profile_acceleration_units(&self) -> u32 {
-        (self.profile_acceleration / PROFILE_ACCELERATION_UNIT).round() as u32
+        ((self.profile_acceleration / PROFILE_ACCELERATION_UNIT).round() as u32).max(1)
     }
 
     /// Check the configuration; the error names the field.
@@ -169,13 +244,51 @@ impl ArmConfig {
                 format!("{} rad/s is not in (0, 24.5]", self.profile_velocity),
             );
         }
-        if self.profile_acceleration < 0.0
+        if self.profile_acceleration <= 0.0
             || self.profile_acceleration > 32767.0 * PROFILE_ACCELERATION_UNIT
         {
             return bad(
                 "profile_acceleration".into(),
                 format!("{} rad/s^2 is out of range", self.profile_acceleration),
             );
+        }
+        if self.poll_interval.is_zero() || self.poll_interval > Duration::from_millis(50) {
+            return bad(
+                "poll_interval".into(),
+                format!(
+                    "{} ms is not in (0, 50]: a stop request is acted on at the next poll",
+                    self.poll_interval.as_millis()
+                ),
+            );
+        }
+        if let Some(l) = self.max_load_percent {
+            if !(l > 0.0 && l <= 100.0) {
+                return bad(
+                    "max_load_percent".into(),
+                    format!("{l} % is not in (0, 100]"),
+                );
+            }
+        }
+        if let Some(a) = self.current_limit_a {
+            if !(a > 0.0 && a.is_finite()) {
+                return bad("current_limit_a".into(), format!("{a} A must be positive"));
+            }
+        }
+        if let Some(p) = self.pwm_limit_percent {
+            if !(p > 0.0 && p <= 100.0) {
+                return bad(
+                    "pwm_limit_percent".into(),
+                    format!("{p} % is not in (0, 100]"),
+                );
+            }
+        }
+        if let Some(v) = self.velocity_limit {
+            if !(v > 0.0 && v <= 1023.0 * PROFILE_VELOCITY_UNIT) {
+                return bad(
+                    "velocity_limit".into(),
+                    format!("{v} rad/s is not in (0, 24.5]"),
+                );
+            }
         }
         if self.tolerance <= 0.0 {
             return bad(
@@ -269,7 +382,11 @@ mod tests {
         c.profile_velocity = 1.0;
         assert_eq!(c.profile_velocity_units(), 42); // 1 rad/s / 0.02398 rad/s
         c.profile_acceleration = 0.0;
-        assert_eq!(c.profile_acceleration_units(), 0);
+        assert_eq!(c.profile_acceleration_units(), 1);
+        c.bus_watchdog = Some(Duration::from_millis(100));
+        assert_eq!(c.bus_watchdog_units(), 5);
+        c.bus_watchdog = Some(Duration::from_secs(10));
+        assert_eq!(c.bus_watchdog_units(), 127);
     }
 
     proptest! {

@@ -3,7 +3,9 @@
 //!
 //! * [`config`]: joints (id, model, direction, zero, limits) and bus settings.
 //! * [`link`]: the bus with bounded retries and errors naming servo and register.
-//! * [`arm`]: [`DynamixelArm`], the [`hips::hardware::Arm`] implementation.
+//! * [`arm`]: [`DynamixelArm`], the [`hips::hardware::Arm`] implementation (connect and
+//!   reconfiguration in `setup`, the interruptible move loop in `motion`, the Bus Watchdog
+//!   keeper thread in `keeper`).
 //! * [`registers`], [`model`], [`faults`]: the control table, model numbers, error names.
 //! * [`bus_time`], [`latency`]: what control rate a bus allows and why.
 
@@ -11,12 +13,15 @@ pub mod arm;
 pub mod bus_time;
 pub mod config;
 pub mod faults;
+mod keeper;
 pub mod latency;
 pub mod link;
 pub mod model;
+mod motion;
 pub mod registers;
+mod setup;
 
 pub use arm::{BusWarning, ConnectReport, DynamixelArm, JointState, ServoFault, ServoInfo};
-pub use config::{ArmConfig, Direction, JointConfig};
+pub use config::{ArmConfig, Direction, FaultAction, JointConfig};
 pub use link::{LinkOptions, PingInfo, Reply, ServoLink};
 pub use model::Model;

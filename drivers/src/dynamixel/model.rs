@@ -61,6 +61,28 @@ impl Model {
         Self::ALL.into_iter().find(|m| m.name() == n)
     }
 
+    /// Unit of Present Current / Current Limit (mA), or `None` for a model that reports Present
+    /// Load in 0.1 % and has no Current Limit register (XL430).
+    pub fn current_unit_ma(self) -> Option<f64> {
+        match self {
+            Self::Xl330M288 => Some(1.0),
+            Self::Xl430W250 => None,
+            Self::Xm430W350 | Self::Xm540W270 => Some(2.69),
+            Self::Xh430W350 => Some(1.34),
+        }
+    }
+
+    /// Load (% of the servo's maximum) from the Present Load/Current register (126): for XL430
+    /// the register is load in 0.1 %; for current-sensing models it is current as a share of
+    /// `current_limit_raw` (register 38). The sign (direction) is dropped.
+    pub fn load_percent(self, raw: i16, current_limit_raw: i64) -> f64 {
+        let raw = f64::from(raw).abs();
+        match self.current_unit_ma() {
+            None => raw * 0.1,
+            Some(_) => 100.0 * raw / (current_limit_raw.max(1) as f64),
+        }
+    }
+
     /// Encoder counts per output-shaft turn (4096 for every X-series model).
     pub fn counts_per_turn(self) -> u32 {
         4096

@@ -52,6 +52,19 @@ pub const OPERATING_MODE: Register = r("operating_mode", 11, 1, true, "mode");
 pub const MAX_POSITION_LIMIT: Register = r("max_position_limit", 48, 4, true, "count");
 /// Min Position Limit.
 pub const MIN_POSITION_LIMIT: Register = r("min_position_limit", 52, 4, true, "count");
+/// Homing Offset.
+pub const HOMING_OFFSET: Register = r("homing_offset", 20, 4, true, "count");
+/// PWM Limit (EEPROM).
+pub const PWM_LIMIT: Register = r("pwm_limit", 36, 2, true, "0.113 %");
+/// Current Limit (EEPROM; not on XL430).
+pub const CURRENT_LIMIT: Register = r("current_limit", 38, 2, true, "mA");
+/// Velocity Limit (EEPROM).
+pub const VELOCITY_LIMIT: Register = r("velocity_limit", 44, 4, true, "0.229 rev/min");
+/// Shutdown: which hardware errors turn torque off.
+pub const SHUTDOWN: Register = r("shutdown", 63, 1, true, "bits");
+/// Bus Watchdog (RAM): stop when no instruction packet for this long with torque on; reads
+/// 255 (−1) once tripped, until 0 is written.
+pub const BUS_WATCHDOG: Register = r("bus_watchdog", 98, 1, true, "20 ms");
 /// Torque Enable.
 pub const TORQUE_ENABLE: Register = r("torque_enable", 64, 1, true, "0/1");
 /// Status Return Level.
@@ -90,17 +103,17 @@ pub const ALL: &[Register] = &[
     OPERATING_MODE,
     r("secondary_id", 12, 1, true, ""),
     r("protocol_type", 13, 1, true, ""),
-    r("homing_offset", 20, 4, true, "count"),
+    HOMING_OFFSET,
     r("moving_threshold", 24, 4, true, "0.229 rev/min"),
     r("temperature_limit", 31, 1, true, "degC"),
     r("max_voltage_limit", 32, 2, true, "0.1 V"),
     r("min_voltage_limit", 34, 2, true, "0.1 V"),
-    r("pwm_limit", 36, 2, true, "0.113 %"),
-    r("current_limit", 38, 2, true, "mA"),
-    r("velocity_limit", 44, 4, true, "0.229 rev/min"),
+    PWM_LIMIT,
+    CURRENT_LIMIT,
+    VELOCITY_LIMIT,
     MAX_POSITION_LIMIT,
     MIN_POSITION_LIMIT,
-    r("shutdown", 63, 1, true, "bits"),
+    SHUTDOWN,
     TORQUE_ENABLE,
     r("led", 65, 1, true, "0/1"),
     STATUS_RETURN_LEVEL,
@@ -111,7 +124,7 @@ pub const ALL: &[Register] = &[
     r("position_d_gain", 80, 2, true, ""),
     r("position_i_gain", 82, 2, true, ""),
     r("position_p_gain", 84, 2, true, ""),
-    r("bus_watchdog", 98, 1, true, "20 ms"),
+    BUS_WATCHDOG,
     r("goal_pwm", 100, 2, true, "0.113 %"),
     r("goal_current", 102, 2, true, "mA"),
     r("goal_velocity", 104, 4, true, "0.229 rev/min"),

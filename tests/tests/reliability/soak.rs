@@ -106,6 +106,12 @@ impl Arm for CheckingArm {
     fn stop(&mut self) -> Result<(), MockError> {
         self.inner.stop()
     }
+    fn torque_off(&mut self) -> Result<(), MockError> {
+        self.inner.torque_off()
+    }
+    fn set_stop_token(&mut self, token: hips::hardware::StopToken) {
+        self.inner.set_stop_token(token);
+    }
 }
 
 /// Cameras: each capture looks where the simulated arm really is (through its truth handle)
