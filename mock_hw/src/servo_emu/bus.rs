@@ -157,6 +157,11 @@ impl ServoBus {
             }
             Decoded::Packet(p) => {
                 self.stats.packets += 1;
+                for s in &mut self.servos {
+                    if p.id == BROADCAST_ID || p.id == s.id() {
+                        s.heard_instruction();
+                    }
+                }
                 self.dispatch(p)
             }
         };

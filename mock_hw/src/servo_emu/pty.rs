@@ -218,6 +218,15 @@ impl ServoEmulator {
             .is_some()
     }
 
+    /// Stall servo `id` (its shaft cannot move; see [`super::servo::Servo::set_stalled`]) or release it.
+    /// Returns false if there is no such servo.
+    pub fn set_stalled(&self, id: u8, stalled: bool) -> bool {
+        self.bus()
+            .servo_mut(id)
+            .map(|s| s.set_stalled(stalled))
+            .is_some()
+    }
+
     /// Stop serving and remove the symlink.
     pub fn stop(mut self) {
         self.shutdown();

@@ -39,7 +39,30 @@ pub struct Servo {
     present_override: Option<i32>,
     registered: Option<(u16, Vec<u8>)>,
     elapsed_s: f64,
+    /// Time since the last instruction packet this servo heard (s), for Bus Watchdog.
+    idle_s: f64,
+    /// An injected stall: the shaft cannot move.
+    stalled: bool,
+    /// How long the stalled load has been at the limit (s), for the Overload alarm.
+    overload_s: f64,
 }
+
+/// Bus Watchdog unit (s).
+pub const BUS_WATCHDOG_UNIT_S: f64 = 0.020;
+/// Bus Watchdog register value once tripped (−1 as a byte).
+pub const BUS_WATCHDOG_TRIPPED: i64 = 255;
+/// Address of Bus Watchdog.
+pub const BUS_WATCHDOG: u16 = 98;
+/// Address of Current Limit (absent on XL430).
+pub const CURRENT_LIMIT: u16 = 38;
+/// Goal registers made read-only by a tripped Bus Watchdog: Goal PWM, Current, Velocity,
+/// Position.
+const GOAL_REGISTERS: [u16; 4] = [100, 102, 104, 116];
+/// A stalled servo's load climbs to the limit in this long (s).
+pub const STALL_RISE_S: f64 = 0.2;
+/// A load held at the limit for this long raises the Overload alarm (s). Real X-series take
+/// a few seconds depending on the load; the emulator uses one.
+pub const OVERLOAD_TRIP_S: f64 = 1.0;
 
 impl Servo {
     /// A servo at factory defaults with the given id, Baud Rate register value and start
@@ -55,6 +78,37 @@ impl Servo {
             present_override: None,
             registered: None,
             elapsed_s: 0.0,
+            idle_s: 0.0,
+            stalled: false,
+            overload_s: 0.0,
+        }
+    }
+
+    /// An instruction packet for this servo (addressed to it or broadcast) arrived: Bus
+    /// Watchdog starts counting again.
+    pub fn heard_instruction(&mut self) {
+        self.idle_s = 0.0;
+    }
+
+    /// Whether Bus Watchdog has tripped (the register reads 255 until the host writes 0).
+    pub fn watchdog_tripped(&self) -> bool {
+        self.table.get(BUS_WATCHDOG, 1) == BUS_WATCHDOG_TRIPPED
+    }
+
+    /// Stall the shaft (it cannot move; the load climbs to the limit and, held there, raises
+    /// the Overload alarm), or release it.
+    pub fn set_stalled(&mut self, stalled: bool) {
+        self.stalled = stalled;
+        self.overload_s = 0.0;
+    }
+
+    /// The load a stall climbs to, in the Present Load/Current register's unit: the Current
+    /// Limit for current-sensing models, 1000 (100.0 %) for XL430.
+    fn load_limit_raw(&self) -> f64 {
+        if self.model == ServoModel::Xl430W250 {
+            1000.0
+        } else {
+            self.table.get(CURRENT_LIMIT, 2) as f64
         }
     }
 
@@ -167,7 +221,9 @@ impl Servo {
             _ => return Err(StatusError::DataRange),
         };
         let present = self.present();
+        let stalled = self.stalled;
         *self = Self::new(self.model, id, baud, present);
+        self.stalled = stalled;
         Ok(())
     }
 
@@ -206,6 +262,15 @@ impl Servo {
                 return Err(StatusError::Access);
             }
             if reg.address < EEPROM_END && self.torque_on() {
+                return Err(StatusError::Access);
+            }
+            if reg.address == CURRENT_LIMIT && self.model == ServoModel::Xl430W250 {
+                // XL430 has no Current Limit; its table has nothing at 38.
+                return Err(StatusError::Access);
+            }
+            if GOAL_REGISTERS.contains(&reg.address) && self.watchdog_tripped() {
+                // X-series: after a Bus Watchdog Error the goal values are read-only until
+                // Bus Watchdog is written 0.
                 return Err(StatusError::Access);
             }
             let off = usize::from(reg.address - address);
@@ -284,13 +349,57 @@ impl Servo {
     }
 
     /// Advance the servo by `dt_s` seconds of emulator time and refresh the present registers.
-    pub fn tick(&mut self, dt_s: f64, hook: Option<&mut PresentHook>) {
+    /// Bus Watchdog trips partway through a tick if the servo has heard nothing for its period
+    /// with torque on: motion stops there (goal = present), the register reads 255.
+    pub fn tick(&mut self, dt_s: f64, mut hook: Option<&mut PresentHook>) {
+        let dt_s = dt_s.max(0.0);
+        let units = self.table.get(BUS_WATCHDOG, 1);
+        if self.torque_on() && (1..=127).contains(&units) {
+            let period = units as f64 * BUS_WATCHDOG_UNIT_S;
+            if self.idle_s + dt_s > period {
+                let before = (period - self.idle_s).max(0.0);
+                self.tick_motion(before, hook.as_deref_mut());
+                self.table.set(BUS_WATCHDOG, 1, BUS_WATCHDOG_TRIPPED);
+                let p = self.position.round() as i64;
+                self.table.set(addr::GOAL_POSITION, 4, p);
+                self.position = p as f64;
+                self.idle_s += dt_s;
+                self.tick_motion(dt_s - before, hook);
+                return;
+            }
+        }
+        self.idle_s += dt_s;
+        self.tick_motion(dt_s, hook);
+    }
+
+    fn tick_motion(&mut self, dt_s: f64, hook: Option<&mut PresentHook>) {
         self.elapsed_s += dt_s.max(0.0);
         let tick_ms = ((self.elapsed_s * 1000.0) as i64) % 32768;
         self.table.set(addr::REALTIME_TICK, 2, tick_ms);
         let goal = f64::from(self.goal());
         let mut velocity_units = 0i64;
-        if self.torque_on() && !self.shutdown_active() {
+        let pushing = self.torque_on() && !self.shutdown_active();
+        if pushing && self.stalled {
+            let threshold = self.table.get(addr::MOVING_THRESHOLD, 4) as f64;
+            let diff = goal - self.position;
+            let limit = self.load_limit_raw();
+            let mut load = self.table.get(addr::PRESENT_LOAD, 2).abs() as f64;
+            if diff.abs() > threshold {
+                load = (load + limit * dt_s / STALL_RISE_S).min(limit);
+                if load >= limit {
+                    self.overload_s += dt_s;
+                }
+            } else {
+                load = 0.0;
+                self.overload_s = 0.0;
+            }
+            self.table
+                .set(addr::PRESENT_LOAD, 2, (load.round() * diff.signum()) as i64);
+            if self.overload_s >= OVERLOAD_TRIP_S {
+                self.raise_alarm(hardware_error::OVERLOAD);
+            }
+        } else if pushing {
+            self.table.set(addr::PRESENT_LOAD, 2, 0);
             let step = self.speed_counts_s() * dt_s.max(0.0);
             let diff = goal - self.position;
             if diff.abs() <= step {
@@ -386,6 +495,69 @@ mod tests {
             Err(StatusError::Access)
         );
         assert_eq!(s.read(140, 10), Err(StatusError::Access));
+    }
+
+    #[test]
+    fn bus_watchdog_stops_the_servo_and_locks_the_goal_until_cleared() {
+        let mut s = servo();
+        s.write(BUS_WATCHDOG, &[5]).unwrap(); // 100 ms
+                                              // Torque off: not monitored.
+        s.tick(1.0, None);
+        assert!(!s.watchdog_tripped());
+        s.write(addr::TORQUE_ENABLE, &[1]).unwrap();
+        s.heard_instruction();
+        s.write(addr::GOAL_POSITION, &3048i32.to_le_bytes())
+            .unwrap();
+        // Fed: moves.
+        s.tick(0.08, None);
+        s.heard_instruction();
+        s.tick(0.08, None);
+        assert!(!s.watchdog_tripped() && s.present() > 2048);
+        // Not fed for 0.3 s: trips 0.1 s in, and stops there.
+        s.tick(0.3, None);
+        assert!(s.watchdog_tripped());
+        assert_eq!(s.register(BUS_WATCHDOG, 1), 255);
+        let stopped = s.present();
+        assert!(stopped < 3048 && s.goal() == stopped, "{stopped}");
+        s.tick(0.5, None);
+        assert_eq!(s.present(), stopped);
+        assert_eq!(
+            s.write(addr::GOAL_POSITION, &3048i32.to_le_bytes()),
+            Err(StatusError::Access)
+        );
+        s.write(BUS_WATCHDOG, &[0]).unwrap();
+        s.write(addr::GOAL_POSITION, &3048i32.to_le_bytes())
+            .unwrap();
+    }
+
+    #[test]
+    fn a_stalled_servo_loads_up_and_trips_overload() {
+        let mut s = servo();
+        s.write(addr::TORQUE_ENABLE, &[1]).unwrap();
+        s.set_stalled(true);
+        s.write(addr::GOAL_POSITION, &3000i32.to_le_bytes())
+            .unwrap();
+        s.tick(0.1, None);
+        let half = s.register(addr::PRESENT_LOAD, 2);
+        assert!(half > 400 && half < 800, "{half}");
+        s.tick(0.2, None);
+        assert_eq!(s.register(addr::PRESENT_LOAD, 2), 1193); // the Current Limit
+        assert_eq!(s.present(), 2048);
+        assert_eq!(s.register(addr::MOVING, 1), 1);
+        for _ in 0..12 {
+            s.tick(0.1, None);
+        }
+        assert_eq!(s.hardware_error(), hardware_error::OVERLOAD);
+        assert!(!s.torque_on());
+    }
+
+    #[test]
+    fn xl430_has_no_current_limit() {
+        let mut s = Servo::new(ServoModel::Xl430W250, 1, 3, 2048);
+        assert_eq!(
+            s.write(CURRENT_LIMIT, &500u16.to_le_bytes()),
+            Err(StatusError::Access)
+        );
     }
 
     #[test]
