@@ -19,9 +19,18 @@
 //! with `mock.oracle = true`, the fiducial's truth projection plus `hips.pixel_sigma_px` noise
 //! is reported without images. [`MockTruth`] gives the simulator's ground truth for scoring.
 //!
+//! Hardware in the loop without cameras: `arm.driver = "dynamixel"` with `cameras.driver =
+//! "mock"` renders the `[mock]` truth arm at the joint angles the servos report (plus the
+//! `[mock]` joint offset errors), so the whole program runs against real servos or `hips
+//! mock-servo` before cameras are mounted.
+//!
+//! Every rig arm watches the process-wide stop token of [`super::signals`], so SIGINT/SIGTERM
+//! stops any move of any command.
+//!
 //! Units: SI inside (m, rad, s); the rig file's mm/deg are converted here.
 
 use std::collections::VecDeque;
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -29,7 +38,7 @@ use anyhow::{bail, Context, Result};
 use drivers::camera::{
     open_v4l2_stereo, CameraConfig, PairingConfig, PixelFormat, ReplayCamera, V4l2StereoCamera,
 };
-use drivers::dynamixel::{ArmConfig, Direction, DynamixelArm, JointConfig, Model};
+use drivers::dynamixel::{ArmConfig, Direction, DynamixelArm, FaultAction, JointConfig, Model};
 use drivers::DriverError;
 use hips::camera::CameraModel;
 use hips::chain_kinematics::ChainKinematics;
@@ -39,7 +48,7 @@ use hips::kinematics::Chain;
 use image::GrayImage;
 use mock_hw::render::{Exposure, RenderSettings, Renderer};
 use mock_hw::study::PaperArm;
-use mock_hw::{MockError, OracleStereo, SimArm, SimClock, SimStereo};
+use mock_hw::{MockError, OracleStereo, SimArm, SimClock, SimStereo, TruthHandle};
 use nalgebra::{Vector2, Vector3};
 use vision::apriltag::{AprilTagConfig, AprilTagTracker, TagFamily};
 use vision::blob::{BlobConfig, BlobPolarity, BlobTracker};
@@ -91,6 +100,22 @@ pub struct RigArm {
     /// Every goal is checked against these (the nominal chain's joint limits and the rig's
     /// `[safety]` workspace box for the nominal fiducial position) before it is sent.
     pub guard: Option<(ChainKinematics, hips::safety::SafetyLimits)>,
+    /// Hardware in the loop: the simulated cameras' view of the arm, set to the joint angles
+    /// the real servos report plus these offsets (rad, `[mock]` joint offset errors).
+    pub hil: Option<(TruthHandle, Vec<f64>)>,
+}
+
+impl RigArm {
+    fn publish(&self, q: &[f64]) {
+        if let Some((handle, offsets)) = &self.hil {
+            handle.publish(
+                q.iter()
+                    .zip(offsets.iter().chain(std::iter::repeat(&0.0)))
+                    .map(|(a, b)| a + b)
+                    .collect(),
+            );
+        }
+    }
 }
 
 impl Arm for RigArm {
@@ -104,10 +129,12 @@ impl Arm for RigArm {
     }
 
     fn read_joints(&mut self) -> Result<Vec<f64>, HardwareError> {
-        Ok(match &mut self.driver {
+        let q = match &mut self.driver {
             RigArmDriver::Mock(a) => a.read_joints()?,
             RigArmDriver::Dynamixel(a) => a.read_joints()?,
-        })
+        };
+        self.publish(&q);
+        Ok(q)
     }
 
     fn move_to(&mut self, goal_rad: &[f64], timeout: Duration) -> Result<Vec<f64>, HardwareError> {
@@ -122,10 +149,12 @@ impl Arm for RigArm {
             .fold(0.0, f64::max);
         let expected = travel / self.speed_rad_s.max(1e-3);
         let timeout = timeout + Duration::from_secs_f64(expected.min(3600.0));
-        Ok(match &mut self.driver {
+        let q = match &mut self.driver {
             RigArmDriver::Mock(a) => a.move_to(goal_rad, timeout)?,
             RigArmDriver::Dynamixel(a) => a.move_to(goal_rad, timeout)?,
-        })
+        };
+        self.publish(&q);
+        Ok(q)
     }
 
     fn stop(&mut self) -> Result<(), HardwareError> {
@@ -218,6 +247,8 @@ impl FiducialTracker for RigTracker {
 pub struct OpenOptions {
     /// Use the oracle on a mock rig even when the rig file says `mock.oracle = false`.
     pub force_oracle: bool,
+    /// The servo bus, overriding `arm.port` (`--port`).
+    pub port: Option<PathBuf>,
 }
 
 /// Safety limits of the rig file, in SI.
@@ -316,8 +347,9 @@ fn tracker_of(rig: &Rig) -> Result<RigTracker> {
     })
 }
 
-fn dynamixel_arm(rig: &Rig, chain: &Chain) -> Result<DynamixelArm> {
+fn dynamixel_arm(rig: &Rig, chain: &Chain, port: Option<&PathBuf>) -> Result<DynamixelArm> {
     let a = &rig.arm;
+    let s = &rig.safety;
     if a.joints.len() != chain.dof() {
         bail!(
             "arm.joints has {} entries but the kinematics '{}' has {} joints",
@@ -346,22 +378,34 @@ fn dynamixel_arm(rig: &Rig, chain: &Chain) -> Result<DynamixelArm> {
         c.min = j.min_deg.to_radians();
         c.max = j.max_deg.to_radians();
         c.write_position_limits = j.write_servo_limits;
-        c.torque_off_on_shutdown = rig.safety.torque_off_on_exit;
+        c.homing_offset_counts = j.homing_offset_counts;
+        c.torque_off_on_shutdown = s.torque_off_on_exit;
         joints.push(c);
     }
-    let mut config = ArmConfig::new(&a.port, joints);
+    let port = port.cloned().unwrap_or_else(|| PathBuf::from(&a.port));
+    let mut config = ArmConfig::new(&port, joints);
     config.baud = a.baud;
-    if a.profile_velocity_deg_s > 0.0 {
-        config.profile_velocity = a
-            .profile_velocity_deg_s
-            .min(rig.safety.max_joint_speed_deg_s)
-            .to_radians();
-    }
-    if a.profile_acceleration_deg_s2 > 0.0 {
-        config.profile_acceleration = a.profile_acceleration_deg_s2.to_radians();
-    }
+    // Validated: above 0 and within [safety]'s caps; no built-in fallback.
+    config.profile_velocity = a.profile_velocity_deg_s.to_radians();
+    config.profile_acceleration = a.profile_acceleration_deg_s2.to_radians();
+    config.velocity_limit = Some(s.max_joint_speed_deg_s.to_radians());
     config.tolerance = a.arrive_tolerance_deg.to_radians();
-    DynamixelArm::connect(config).with_context(|| format!("arm: connecting on {}", a.port))
+    config.bus_watchdog = (s.bus_watchdog_ms > 0).then(|| Duration::from_millis(s.bus_watchdog_ms));
+    config.max_load_percent = (s.max_load_percent > 0.0).then_some(s.max_load_percent);
+    config.overload_time = Duration::from_millis(s.overload_ms);
+    config.on_fault = if s.on_fault == "torque_off" {
+        FaultAction::TorqueOff
+    } else {
+        FaultAction::Hold
+    };
+    config.current_limit_a = (s.current_limit_ma > 0.0).then(|| s.current_limit_ma / 1000.0);
+    config.pwm_limit_percent = (s.pwm_limit_percent > 0.0).then_some(s.pwm_limit_percent);
+    let arm = DynamixelArm::connect(config)
+        .with_context(|| format!("arm: connecting on {}", port.display()))?;
+    for line in &arm.connect_report().written {
+        println!("  servo limits: {line}");
+    }
+    Ok(arm)
 }
 
 fn v4l2_cameras(loaded: &LoadedRig) -> Result<V4l2StereoCamera> {
@@ -386,12 +430,13 @@ fn v4l2_cameras(loaded: &LoadedRig) -> Result<V4l2StereoCamera> {
         .with_context(|| format!("cameras: opening {} and {}", c.left_device, c.right_device))
 }
 
-/// The joint speed of the rig's moves (rad/s): `arm.profile_velocity_deg_s` capped by
-/// `safety.max_joint_speed_deg_s` (the cap alone when the profile velocity is 0).
+/// The joint speed of the rig's moves (rad/s): `arm.profile_velocity_deg_s` (validated above
+/// 0 and within `safety.max_joint_speed_deg_s`).
 pub(super) fn arm_speed_rad_s(rig: &Rig) -> f64 {
-    let v = rig.arm.profile_velocity_deg_s;
-    let cap = rig.safety.max_joint_speed_deg_s;
-    (if v > 0.0 { v.min(cap) } else { cap }).to_radians()
+    rig.arm
+        .profile_velocity_deg_s
+        .min(rig.safety.max_joint_speed_deg_s)
+        .to_radians()
 }
 
 /// Open the rig's hardware: connect the arm, open the cameras, build the tracker, load the
@@ -412,6 +457,7 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
     let oracle = options.force_oracle || rig.mock.oracle;
 
     let mut truth = None;
+    let mut hil = None;
     let driver = match rig.arm.driver {
         ArmDriver::Mock => {
             let (truth_arm, config, truth_cameras) = mock_parts(rig, &nominal)?;
@@ -430,7 +476,23 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
             RigArmDriver::Mock(Box::new(arm))
         }
         ArmDriver::Dynamixel => {
-            RigArmDriver::Dynamixel(Box::new(dynamixel_arm(rig, &kinematics.chain)?))
+            let arm = dynamixel_arm(rig, &kinematics.chain, options.port.as_ref())?;
+            if rig.cameras.driver == CameraDriver::Mock {
+                // Hardware in the loop: the simulated cameras draw the truth arm where the
+                // servos say they are.
+                let (truth_arm, config, truth_cameras) = mock_parts(rig, &nominal)?;
+                let handle = TruthHandle::default();
+                truth = Some(MockTruth {
+                    arm: truth_arm,
+                    cameras: truth_cameras,
+                    fiducial_offset_m: mm(rig.fiducial.offset_mm),
+                    clock: SimClock::new(),
+                    handle: handle.clone(),
+                    board: Arc::new(Mutex::new(None)),
+                });
+                hil = Some((handle, config.joint_offset_rad));
+            }
+            RigArmDriver::Dynamixel(Box::new(arm))
         }
     };
 
@@ -447,19 +509,23 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
     guard
         .validate()
         .context("the rig's [safety] workspace box or the chain's joint limits")?;
-    let arm = RigArm {
+    let mut arm = RigArm {
         driver,
         speed_rad_s: arm_speed_rad_s(rig),
         guard: Some((kinematics.clone(), guard)),
+        hil,
     };
+    arm.set_stop_token(super::signals::stop_token());
+    super::signals::set_torque_off_on_exit(s.torque_off_on_exit);
+    if arm.hil.is_some() {
+        arm.read_joints()
+            .context("reading the servos for the simulated cameras")?;
+    }
 
     let (cameras, tracker) = match rig.cameras.driver {
         CameraDriver::Mock => {
             let Some(t) = truth.clone() else {
-                bail!(
-                    "cameras.driver = \"mock\" needs arm.driver = \"mock\": the simulated \
-                     cameras draw the simulated arm"
-                );
+                bail!("cameras.driver = \"mock\": no simulated arm to draw");
             };
             if oracle {
                 let queue: OracleQueue = Arc::new(Mutex::new(VecDeque::new()));

@@ -8,3 +8,4 @@ pub mod motion;
 pub mod plan;
 pub mod rig_settings;
 pub mod session;
+pub mod signals;

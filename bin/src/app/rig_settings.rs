@@ -14,7 +14,7 @@ use hips::kinematics::{Chain, IkOptions};
 use hips::planner::{ApproachDirection, PlannerSettings};
 use nalgebra::Vector3;
 
-use crate::rig::{LoadedRig, Rig};
+use crate::rig::{ArmDriver, LoadedRig, Rig};
 
 /// The transition weight policy named by `[hips] weight_policy`.
 pub fn weight_policy(name: &str) -> Result<WeightPolicy> {
@@ -70,9 +70,28 @@ pub fn nominal_kinematics(loaded: &LoadedRig) -> Result<ChainKinematics> {
         ),
     };
     let o = rig.fiducial.offset_mm;
-    let chain = chain
+    let mut chain = chain
         .with_fiducial(Vector3::new(o[0], o[1], o[2]) / 1000.0)
         .context("fiducial.offset_mm")?;
+    // A servo arm's joint limits are the rig's `[[arm.joints]]` limits within the chain's: the
+    // planner, IK and the safety guard then never choose a goal the driver would refuse.
+    if rig.arm.driver == ArmDriver::Dynamixel && rig.arm.joints.len() == chain.dof() {
+        let limits: Vec<(f64, f64)> = chain
+            .joints()
+            .iter()
+            .zip(&rig.arm.joints)
+            .map(|(cj, j)| {
+                let l = cj.limits();
+                (
+                    l.lower.max(j.min_deg.to_radians()),
+                    l.upper.min(j.max_deg.to_radians()),
+                )
+            })
+            .collect();
+        chain = chain
+            .with_joint_limits(&limits)
+            .context("arm.joints[].min_deg/max_deg against the chain's joint limits")?;
+    }
     Ok(ChainKinematics::new(chain, ik))
 }
 

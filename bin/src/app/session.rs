@@ -77,8 +77,8 @@ pub fn recording_observer(
         if stop_after.is_some_and(|n| new_records >= n) {
             state.interrupted.store(true, Ordering::SeqCst);
         }
-        if state.interrupted.load(Ordering::SeqCst) {
-            return Err("interrupted (Ctrl-C)".into());
+        if state.interrupted.load(Ordering::SeqCst) || super::signals::interrupted() {
+            return Err("interrupted".into());
         }
         Ok(())
     })

@@ -25,6 +25,10 @@ pub struct Args {
     /// Rig file (default: the built-in mock rig, rigs/mock.toml).
     #[arg(long)]
     pub rig: Option<PathBuf>,
+    /// Serial port of the servo bus, overriding the rig's `arm.port` (e.g. the link of
+    /// `hips mock-servo`).
+    #[arg(long)]
+    pub port: Option<PathBuf>,
     /// Folder with fitted models (`hips calibrate --out`); default: the rig's nominal models
     /// (their errors mostly cancel between the two approach directions).
     #[arg(long)]
@@ -64,7 +68,13 @@ pub struct Args {
 /// Run the command.
 pub fn run(args: Args) -> Result<()> {
     let loaded: LoadedRig = rig_or_default(args.rig.as_deref())?;
-    let hw = open_rig(&loaded, &OpenOptions::default())?;
+    let hw = open_rig(
+        &loaded,
+        &OpenOptions {
+            port: args.port.clone(),
+            ..OpenOptions::default()
+        },
+    )?;
     let real = hw.is_real_arm();
     let description = hw.description.clone();
     let pixel_sigma_px = loaded.rig.hips.pixel_sigma_px;
@@ -121,6 +131,12 @@ pub fn run(args: Args) -> Result<()> {
     }
     let result = run_backlash(&mut hips, &plan, |_| progress.inc(1));
     progress.finish_and_clear();
+    if result.is_err() && crate::app::signals::interrupted() {
+        return Err(crate::app::signals::stopped(
+            &mut hips.arm,
+            "The backlash run was cut short; nothing was written.",
+        ));
+    }
     let run = result.context("backlash run")?;
 
     println!(

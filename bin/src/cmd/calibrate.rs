@@ -7,8 +7,9 @@
 //! `samples.jsonl` (one record per pose), `left.cahvor`/`right.cahvor`, `report.json`,
 //! `report.txt`, `residuals-left.png`/`residuals-right.png`.
 //!
-//! Ctrl-C finishes the current move and observation, records it, stops the arm, and exits
-//! non-zero saying how to resume. Before the first motion of a real arm the planned motion is
+//! SIGINT/SIGTERM holds the arm within one bus poll (the move in progress is cut short; a
+//! finished observation is recorded), says where the arm stopped and how to resume, and exits
+//! non-zero; a second signal turns torque off and exits at once (see `app::signals`). Before the first motion of a real arm the planned motion is
 //! shown and must be confirmed on stdin, unless `--yes`.
 
 use std::io::{BufRead, Write};
@@ -30,6 +31,7 @@ use crate::app::hardware::{open_rig, OpenOptions, RigCameras, RigHardware};
 use crate::app::mock_rig::default_mock_rig;
 use crate::app::plan::{make_plan, plan_settings, Plan, PLAN_FILE};
 use crate::app::session::{recording_observer, RecordState};
+use crate::app::signals;
 use crate::rig::{self, LoadedRig};
 
 /// The dataset file of a run folder.
@@ -41,6 +43,10 @@ pub struct Args {
     /// Rig file (default: the built-in mock rig; on --resume, the rig of the run).
     #[arg(long)]
     pub rig: Option<PathBuf>,
+    /// Serial port of the servo bus, overriding the rig's `arm.port` (e.g. the link of
+    /// `hips mock-servo`).
+    #[arg(long)]
+    pub port: Option<PathBuf>,
     /// Run folder (default: runs/calibrate-<unix time>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -193,6 +199,7 @@ pub fn run(args: Args) -> Result<()> {
         &loaded,
         &OpenOptions {
             force_oracle: args.oracle,
+            port: args.port.clone(),
         },
     )?;
     let sizes = [
@@ -282,15 +289,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     confirm_motion(&hw, &plan, start, args.yes)?;
 
+    // SIGINT/SIGTERM: `open_rig` gave the arm the process's stop token (app::signals); the
+    // move in progress holds, and the observer stops the loop after recording.
     let state = RecordState::default();
-    {
-        let flag = state.interrupted.clone();
-        // A second handler cannot be installed in one process; then Ctrl-C just kills it
-        // (the dataset is flushed per sample either way).
-        if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)) {
-            tracing::warn!("Ctrl-C handler not installed: {e}");
-        }
-    }
     state.preplan_recorded.store(start, Ordering::SeqCst);
     let progress = ProgressBar::new(plan.poses_rad.len() as u64);
     if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} poses {eta}") {
@@ -310,8 +311,10 @@ pub fn run(args: Args) -> Result<()> {
     hips_loop.clear_observer();
     progress.finish_and_clear();
     if let Err(e) = run {
-        if let Err(stop) = hips_loop.arm.stop() {
-            eprintln!("warning: stopping the arm failed: {stop}");
+        if !signals::interrupted() {
+            if let Err(stop) = hips_loop.arm.stop() {
+                eprintln!("warning: stopping the arm failed: {stop}");
+            }
         }
         let n = state.preplan_recorded.load(Ordering::SeqCst);
         let how = format!(
@@ -320,8 +323,11 @@ pub fn run(args: Args) -> Result<()> {
             dataset.display(),
             dir.display()
         );
+        if signals::interrupted() {
+            return Err(signals::stopped(&mut hips_loop.arm, &how));
+        }
         if state.interrupted.load(Ordering::SeqCst) {
-            bail!("interrupted: the arm is stopped. {how}");
+            bail!("stopped after --stop-after: the arm is stopped. {how}");
         }
         return Err(anyhow::Error::new(e).context(format!("calibration stopped. {how}")));
     }

@@ -20,7 +20,7 @@ use crate::app::hardware::{open_rig, OpenOptions, RigCameras};
 use crate::app::mock_rig::rig_or_default;
 use crate::app::plan::{make_plan, plan_settings};
 use crate::app::session::{recording_observer, run_demo, RecordState, SessionResult};
-use crate::rig::{ArmDriver, CameraDriver, LoadedRig};
+use crate::rig::{CameraDriver, LoadedRig};
 
 /// Run the HIPS method end to end on the simulated rig.
 #[derive(Debug, ClapArgs)]
@@ -28,6 +28,10 @@ pub struct Args {
     /// Rig file (default: the built-in mock rig, rigs/mock.toml). Must use the mock drivers.
     #[arg(long)]
     pub rig: Option<PathBuf>,
+    /// Serial port of the servo bus, overriding the rig's `arm.port` (e.g. the link of
+    /// `hips mock-servo`).
+    #[arg(long)]
+    pub port: Option<PathBuf>,
     /// Run folder (default: runs/demo-<unix time>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -88,10 +92,10 @@ fn summary(
 pub fn run(args: Args) -> Result<()> {
     let loaded: LoadedRig = rig_or_default(args.rig.as_deref())?;
     let rig = &loaded.rig;
-    if rig.arm.driver != ArmDriver::Mock || rig.cameras.driver != CameraDriver::Mock {
+    if rig.cameras.driver != CameraDriver::Mock {
         bail!(
-            "rig '{}': the demo runs on the simulated rig only (arm.driver and cameras.driver \
-             must be \"mock\"); use `hips calibrate` and `hips move` on hardware",
+            "rig '{}': the demo needs the simulated cameras (cameras.driver = \"mock\"; the arm \
+             may be mock or dynamixel); use `hips calibrate` and `hips move` on real cameras",
             rig.name
         );
     }
@@ -99,6 +103,7 @@ pub fn run(args: Args) -> Result<()> {
         &loaded,
         &OpenOptions {
             force_oracle: args.oracle,
+            port: args.port.clone(),
         },
     )?;
     let oracle = matches!(hw.cameras, RigCameras::Oracle(_));
@@ -175,7 +180,16 @@ pub fn run(args: Args) -> Result<()> {
     let started = std::time::Instant::now();
     let observer = recording_observer(writer, progress.clone(), RecordState::default(), None);
     let (mut hips_loop, _) = hw.into_loop();
-    let result = run_demo(&mut hips_loop, &truth, &poses, &target, &cue, observer)?;
+    let result = match run_demo(&mut hips_loop, &truth, &poses, &target, &cue, observer) {
+        Ok(r) => r,
+        Err(_) if crate::app::signals::interrupted() => {
+            return Err(crate::app::signals::stopped(
+                &mut hips_loop.arm,
+                &format!("The samples so far are in {}.", out.display()),
+            ))
+        }
+        Err(e) => return Err(e),
+    };
     progress.finish_and_clear();
     let elapsed_s = started.elapsed().as_secs_f64();
 

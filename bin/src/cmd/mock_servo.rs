@@ -27,6 +27,30 @@ pub struct MockServoArgs {
     /// Return Delay Time of every servo (µs, even, 0..=508; the factory value is 500).
     #[arg(long, default_value_t = 0)]
     pub return_delay_us: u32,
+    /// Inject a fault, repeatable: `stall:ID` (that servo's shaft cannot move; its load climbs
+    /// to the Current Limit and, held there for 1 s, trips the Overload alarm as X-series do).
+    #[arg(long, value_name = "KIND:ID")]
+    pub fault: Vec<String>,
+}
+
+/// Servo ids to stall, from `--fault stall:ID` arguments.
+fn stalls(faults: &[String], ids: &[u8]) -> anyhow::Result<Vec<u8>> {
+    faults
+        .iter()
+        .map(|f| {
+            let Some(("stall", id)) = f.split_once(':') else {
+                anyhow::bail!("--fault {f:?}: expected stall:ID");
+            };
+            let id: u8 = id
+                .trim()
+                .parse()
+                .with_context(|| format!("--fault {f:?}: the id"))?;
+            if !ids.contains(&id) {
+                anyhow::bail!("--fault {f:?}: servo {id} is not among --ids");
+            }
+            Ok(id)
+        })
+        .collect()
 }
 
 /// Run the command.
@@ -57,7 +81,12 @@ pub fn run(args: MockServoArgs) -> anyhow::Result<()> {
         honour_return_delay: true,
         link: Some(args.link.clone()),
     };
+    let stalled = stalls(&args.fault, &ids)?;
     let emu = ServoEmulator::start(config).context("starting the servo emulator")?;
+    for &id in &stalled {
+        emu.set_stalled(id, true);
+        println!("fault: servo {id} is stalled (its shaft cannot move)");
+    }
     let (tx, rx) = std::sync::mpsc::channel();
     ctrlc::set_handler(move || {
         let _ = tx.send(());

@@ -29,6 +29,10 @@ pub struct Args {
     /// Rig file (default: the built-in mock rig, rigs/mock.toml).
     #[arg(long)]
     pub rig: Option<PathBuf>,
+    /// Serial port of the servo bus, overriding the rig's `arm.port` (e.g. the link of
+    /// `hips mock-servo`).
+    #[arg(long)]
+    pub port: Option<PathBuf>,
     /// Folder of the calibration (`hips calibrate --out`): left/right models and, for On-Line
     /// moves, the dataset `samples.jsonl`.
     #[arg(long)]
@@ -94,7 +98,13 @@ fn deg(v: &[f64]) -> Vec<f64> {
 /// Run the command.
 pub fn run(args: Args) -> Result<()> {
     let loaded: LoadedRig = rig_or_default(args.rig.as_deref())?;
-    let hw = open_rig(&loaded, &OpenOptions::default())?;
+    let hw = open_rig(
+        &loaded,
+        &OpenOptions {
+            port: args.port.clone(),
+            ..OpenOptions::default()
+        },
+    )?;
     let real = hw.is_real_arm();
     let description = hw.description.clone();
     let sigma = args
@@ -197,7 +207,16 @@ pub fn run(args: Args) -> Result<()> {
             args.yes,
         )?;
     }
-    let report = execute_target_move(&mut hips, &target, plan, sigma).context("moving")?;
+    let report = match execute_target_move(&mut hips, &target, plan, sigma) {
+        Ok(r) => r,
+        Err(_) if crate::app::signals::interrupted() => {
+            return Err(crate::app::signals::stopped(
+                &mut hips.arm,
+                "The move was cut short.",
+            ))
+        }
+        Err(e) => return Err(anyhow::Error::new(e).context("moving")),
+    };
     print_report(&report);
     let truth_tool_m = truth.as_ref().and_then(|t| t.tool_position().ok());
     if let Some(t) = truth_tool_m {

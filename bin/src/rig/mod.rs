@@ -68,9 +68,11 @@ pub struct ArmSection {
     pub arrive_tolerance_deg: f64,
     /// A move that has not arrived after this long is an error (ms).
     pub move_timeout_ms: u64,
-    /// Profile velocity written to the servos (deg/s); 0 leaves the servo's own value.
+    /// Profile velocity written to the servos (deg/s): above 0, at most
+    /// `safety.max_joint_speed_deg_s`.
     pub profile_velocity_deg_s: f64,
-    /// Profile acceleration written to the servos (deg/s²); 0 leaves the servo's own value.
+    /// Profile acceleration written to the servos (deg/s²): above 0, at most
+    /// `safety.max_joint_accel_deg_s2`.
     pub profile_acceleration_deg_s2: f64,
 }
 
@@ -108,8 +110,11 @@ pub struct JointSection {
     pub min_deg: f64,
     /// Upper joint limit (deg).
     pub max_deg: f64,
-    /// Also write the limits into the servo's own position-limit registers.
+    /// Also write the limits into the servo's own Min/Max Position Limit registers (52/48)
+    /// at connect, so the servo refuses goals outside them even if the host misbehaves.
     pub write_servo_limits: bool,
+    /// The Homing Offset (register 20, counts) the servo must have; connect refuses another.
+    pub homing_offset_counts: i32,
 }
 
 impl Default for JointSection {
@@ -121,7 +126,8 @@ impl Default for JointSection {
             zero_offset_deg: 180.0,
             min_deg: -90.0,
             max_deg: 90.0,
-            write_servo_limits: false,
+            write_servo_limits: true,
+            homing_offset_counts: 0,
         }
     }
 }
@@ -297,6 +303,24 @@ pub struct SafetySection {
     pub max_joint_speed_deg_s: f64,
     /// Turn torque off when the command ends. Only safe when the arm cannot fall.
     pub torque_off_on_exit: bool,
+    /// Largest joint acceleration (deg/s²): caps `arm.profile_acceleration_deg_s2`.
+    pub max_joint_accel_deg_s2: f64,
+    /// Bus Watchdog (Dynamixel register 98) while torque is on (ms, a multiple of 20; 0 off): a
+    /// servo that hears nothing from the host for this long stops.
+    pub bus_watchdog_ms: u64,
+    /// Protective stop: a joint whose load stays above this (% of the servo's maximum) for
+    /// `overload_ms` during a move stops the arm (0 = not watched).
+    pub max_load_percent: f64,
+    /// How long a load may stay above `max_load_percent` (ms).
+    pub overload_ms: u64,
+    /// What a move that times out or overloads leaves: `hold` (goal = present position,
+    /// torque on) or `torque_off`.
+    pub on_fault: String,
+    /// Current Limit written to the servos at connect (mA; 0 leaves it; skipped on servos
+    /// without one, such as XL430).
+    pub current_limit_ma: f64,
+    /// PWM Limit written to the servos at connect (% of the supply; 0 leaves it).
+    pub pwm_limit_percent: f64,
 }
 
 impl Default for SafetySection {
@@ -306,6 +330,13 @@ impl Default for SafetySection {
             workspace_max_mm: [800.0, 800.0, 800.0],
             max_joint_speed_deg_s: 60.0,
             torque_off_on_exit: false,
+            max_joint_accel_deg_s2: 300.0,
+            bus_watchdog_ms: 100,
+            max_load_percent: 90.0,
+            overload_ms: 200,
+            on_fault: "hold".into(),
+            current_limit_ma: 0.0,
+            pwm_limit_percent: 0.0,
         }
     }
 }
@@ -394,6 +425,10 @@ pub fn parse(text: &str, origin: &str) -> Result<Rig, RigError> {
         path: origin.to_string(),
         message: e.to_string(),
     })?;
+    let has_safety = toml::from_str::<toml::Table>(text)
+        .map(|t| t.contains_key("safety"))
+        .unwrap_or(false);
     validate::validate(&rig, origin)?;
+    validate::validate_real_arm(&rig, has_safety, origin)?;
     Ok(rig)
 }

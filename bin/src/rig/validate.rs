@@ -66,6 +66,18 @@ impl Checker<'_> {
         Ok(())
     }
 
+    fn positive(&self, field: &str, v: f64) -> Result<(), RigError> {
+        self.finite(field, v)?;
+        if v <= 0.0 {
+            return Err(self.err(
+                field,
+                v,
+                "must be above 0 (there is no built-in speed or acceleration to fall back on)",
+            ));
+        }
+        Ok(())
+    }
+
     fn one_of(&self, field: &str, v: &str, allowed: &[&str]) -> Result<(), RigError> {
         if allowed.contains(&v) {
             Ok(())
@@ -107,17 +119,10 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
         10.0,
         600_000.0,
     )?;
-    c.range(
-        "arm.profile_velocity_deg_s",
-        arm.profile_velocity_deg_s,
-        0.0,
-        1000.0,
-    )?;
-    c.range(
+    c.positive("arm.profile_velocity_deg_s", arm.profile_velocity_deg_s)?;
+    c.positive(
         "arm.profile_acceleration_deg_s2",
         arm.profile_acceleration_deg_s2,
-        0.0,
-        100_000.0,
     )?;
     if arm.driver == ArmDriver::Dynamixel {
         if !DYNAMIXEL_BAUDS.contains(&arm.baud) {
@@ -253,6 +258,34 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
         0.1,
         1000.0,
     )?;
+    c.range(
+        "safety.max_joint_accel_deg_s2",
+        s.max_joint_accel_deg_s2,
+        0.1,
+        100_000.0,
+    )?;
+    if rig.arm.profile_acceleration_deg_s2 > s.max_joint_accel_deg_s2 {
+        return Err(c.err(
+            "arm.profile_acceleration_deg_s2",
+            rig.arm.profile_acceleration_deg_s2,
+            &format!(
+                "must not exceed safety.max_joint_accel_deg_s2 = {}",
+                s.max_joint_accel_deg_s2
+            ),
+        ));
+    }
+    if s.bus_watchdog_ms != 0 && !(20..=2540).contains(&s.bus_watchdog_ms) {
+        return Err(c.err(
+            "safety.bus_watchdog_ms",
+            s.bus_watchdog_ms,
+            "0 (off) or 20 to 2540 (the register counts 20 ms units, 1 to 127)",
+        ));
+    }
+    c.range("safety.max_load_percent", s.max_load_percent, 0.0, 100.0)?;
+    c.range("safety.overload_ms", s.overload_ms as f64, 0.0, 60_000.0)?;
+    c.one_of("safety.on_fault", &s.on_fault, &["hold", "torque_off"])?;
+    c.range("safety.current_limit_ma", s.current_limit_ma, 0.0, 20_000.0)?;
+    c.range("safety.pwm_limit_percent", s.pwm_limit_percent, 0.0, 100.0)?;
     if rig.arm.profile_velocity_deg_s > s.max_joint_speed_deg_s {
         return Err(c.err(
             "arm.profile_velocity_deg_s",
@@ -283,6 +316,23 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
     c.range("mock.camera_drift_deg", m.camera_drift_deg, -30.0, 30.0)?;
     c.range("mock.camera_drift_mm", m.camera_drift_mm, -500.0, 500.0)?;
     c.range("mock.image_noise", m.image_noise, 0.0, 100.0)?;
+    Ok(())
+}
+
+/// A rig that drives real servos must say what is safe: without a `[safety]` table it is
+/// refused (the defaults are no workspace box).
+pub fn validate_real_arm(rig: &Rig, has_safety: bool, path: &str) -> Result<(), RigError> {
+    if rig.arm.driver == ArmDriver::Dynamixel && !has_safety {
+        return Err(RigError::Value {
+            path: path.to_string(),
+            field: "safety".into(),
+            value: "(missing)".into(),
+            allowed: "a rig that drives real servos needs a [safety] table: workspace_min_mm, \
+                      workspace_max_mm, max_joint_speed_deg_s, max_joint_accel_deg_s2 (see \
+                      rigs/mock-servo.toml)"
+                .into(),
+        });
+    }
     Ok(())
 }
 
@@ -347,6 +397,44 @@ mod tests {
         );
         let ok = "[arm]\nprofile_velocity_deg_s = 60.0\n[safety]\nmax_joint_speed_deg_s = 60.0\n";
         assert!(parse(ok, "r.toml").is_ok());
+    }
+
+    #[test]
+    fn caps_must_be_positive_and_within_safety() {
+        let e = parse("[arm]\nprofile_velocity_deg_s = 0.0\n", "r.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("arm.profile_velocity_deg_s") && e.contains("above 0"),
+            "{e}"
+        );
+        let e = parse("[arm]\nprofile_acceleration_deg_s2 = 0.0\n", "r.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("arm.profile_acceleration_deg_s2"), "{e}");
+        let text = "[arm]\nprofile_acceleration_deg_s2 = 500.0\n[safety]\nmax_joint_accel_deg_s2 = 200.0\n";
+        let e = parse(text, "r.toml").unwrap_err().to_string();
+        assert!(
+            e.contains("arm.profile_acceleration_deg_s2")
+                && e.contains("max_joint_accel_deg_s2 = 200"),
+            "{e}"
+        );
+        let e = parse("[safety]\nbus_watchdog_ms = 5\n", "r.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("safety.bus_watchdog_ms"), "{e}");
+    }
+
+    #[test]
+    fn a_real_arm_without_a_safety_table_is_refused() {
+        let text = "[arm]\ndriver = \"dynamixel\"\n[[arm.joints]]\nid = 1\n";
+        let e = parse(text, "r.toml").unwrap_err().to_string();
+        assert!(
+            e.contains("`safety`") && e.contains("[safety] table"),
+            "{e}"
+        );
+        let with = format!("{text}[safety]\nmax_joint_speed_deg_s = 30.0\n");
+        assert!(parse(&with, "r.toml").is_ok());
     }
 
     #[test]

@@ -83,6 +83,33 @@ impl std::fmt::Debug for ServoLink {
     }
 }
 
+/// Undo the byte stuffing `dynamixel2` 0.9 misses. Its unstuffing restarts its match after a
+/// byte that breaks the pattern without looking at that byte again, so `FF FF FF FD FD` (a
+/// negative Present Velocity, `.. FF FF FF`, followed by a position whose low byte is `FD`)
+/// keeps its stuffed `FD`: one parameter byte too many. When a reply is longer than expected,
+/// every remaining `FF FF FD FD` is made `FF FF FD` again; if the length still does not match,
+/// the reply is left as it came and reported as garbled.
+fn finish_unstuffing(data: &[u8], expected: usize) -> Vec<u8> {
+    if data.len() <= expected {
+        return data.to_vec();
+    }
+    let mut out = Vec::with_capacity(data.len());
+    let mut i = 0;
+    while i < data.len() {
+        out.push(data[i]);
+        let n = out.len();
+        if n >= 3 && out[n - 3..] == [0xFF, 0xFF, 0xFD] && data.get(i + 1) == Some(&0xFD) {
+            i += 1;
+        }
+        i += 1;
+    }
+    if out.len() == expected {
+        out
+    } else {
+        data.to_vec()
+    }
+}
+
 /// Bytes of a status packet with `params` parameters.
 fn status_len(params: usize) -> usize {
     11 + params
@@ -187,7 +214,7 @@ impl ServoLink {
                 .map(|s| Reply {
                     id: s.packet_id(),
                     alert: s.alert(),
-                    data: s.parameters().to_vec(),
+                    data: finish_unstuffing(s.parameters(), params),
                 });
             let reply = result.map_err(|e| self.read_failure(id, what, e))?;
             if reply.id != id {
@@ -436,7 +463,7 @@ impl ServoLink {
             .map(|s| Reply {
                 id: s.packet_id(),
                 alert: s.alert(),
-                data: s.parameters().to_vec(),
+                data: finish_unstuffing(s.parameters(), params),
             });
         let reply = result.map_err(|e| self.read_failure(packet_id::BROADCAST, what, e))?;
         if reply.data.len() != params {
@@ -494,5 +521,22 @@ impl ServoLink {
             l.send(id, instruction_id::REBOOT, &[], "reboot")?;
             l.read_one(id, "reboot", 0).map(|_| ())
         })
+    }
+}
+
+#[cfg(test)]
+mod stuffing_tests {
+    #[test]
+    fn stuffing_dynamixel2_misses_is_undone() {
+        // Present Velocity -44 then Present Position 0x07FD: FF FF FF FD, stuffed FD after it.
+        let got = [0xD4, 0xFF, 0xFF, 0xFF, 0xFD, 0xFD, 0x07, 0x00, 0x00];
+        assert_eq!(
+            super::finish_unstuffing(&got, 8),
+            vec![0xD4, 0xFF, 0xFF, 0xFF, 0xFD, 0x07, 0x00, 0x00]
+        );
+        assert_eq!(super::finish_unstuffing(&got[..8], 8), got[..8].to_vec());
+        // Nothing to undo that would give the expected length: left as it came.
+        let genuine = [0xFF, 0xFF, 0xFD, 0xFD];
+        assert_eq!(super::finish_unstuffing(&genuine, 2), genuine.to_vec());
     }
 }
