@@ -350,3 +350,43 @@ fn caps_the_rig_breaks_are_refused_before_anything_is_sent() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("needs a [safety] table"), "{err}");
 }
+
+#[test]
+fn port_lost_mid_calibrate_keeps_every_recorded_sample() {
+    let dir = temp_dir("port-lost");
+    let emu = emulator();
+    let rig = rig_file(&dir, &[]);
+    let run = dir.join("run");
+    let child = calibrate(&rig, emu.pty_path(), &run, &["--oracle"])
+        .spawn()
+        .unwrap();
+    let dataset = run.join("samples.jsonl");
+    let start = Instant::now();
+    while std::fs::read_to_string(&dataset).map_or(0, |t| t.lines().count()) < 2 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "no samples recorded"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let unplugged = Instant::now();
+    emu.stop(); // the pty closes: the adapter is gone
+    let out = finish(child);
+    let err = String::from_utf8_lossy(&out.stderr);
+    println!(
+        "port lost to calibrate's exit: {:.0} ms",
+        unplugged.elapsed().as_secs_f64() * 1e3
+    );
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("serial port lost") || err.contains("no reply"),
+        "{err}"
+    );
+    let records = read_dataset(&dataset).unwrap();
+    assert!(records.len() >= 2, "{}", records.len());
+    assert!(records.iter().enumerate().all(|(i, r)| r.index == i));
+    assert!(
+        err.contains(&format!("{} of 4 poses are recorded", records.len())),
+        "{err}"
+    );
+}

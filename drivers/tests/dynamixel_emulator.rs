@@ -289,6 +289,36 @@ fn corrupted_replies_are_retried_then_reported() {
 }
 
 #[test]
+fn a_crc_status_error_is_retried_then_reported_as_a_bad_reply() {
+    let (emu, mut arm) = connect4();
+    // The servo saw a corrupted instruction once: the retry succeeds.
+    emu.inject(Fault::CorruptInstructions { id: 3, count: 1 });
+    let r = arm
+        .link_mut()
+        .read(3, reg::PRESENT_POSITION.address, 4, "present_position")
+        .unwrap();
+    assert_eq!(r.data.len(), 4);
+    // Every attempt corrupted: a bad reply naming the servo and the CRC, not a status code.
+    emu.inject(Fault::CorruptInstructions { id: 3, count: 100 });
+    let err = arm
+        .link_mut()
+        .read(3, reg::PRESENT_POSITION.address, 4, "present_position")
+        .unwrap_err();
+    assert!(
+        matches!(
+            &err,
+            DriverError::BadReply {
+                id: 3,
+                attempts: 3,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert!(err.to_string().contains("CRC"), "{err}");
+}
+
+#[test]
 fn silent_servo_times_out_in_bounded_time() {
     let (emu, mut arm) = connect4();
     let now = emu.bus().now();

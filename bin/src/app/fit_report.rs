@@ -35,20 +35,27 @@ pub fn coverage_of(samples: &[Vec<Sample>; 2], models: &[CameraModel; 2]) -> [Im
     [cov(0), cov(1)]
 }
 
-/// Write `left.cahvor`/`right.cahvor` (or `.cahvore`) into `dir`, atomically.
+/// Write `left.cahvor`/`right.cahvor` (or `.cahvore`) into `dir` as one pair, with the
+/// manifest `models.json` (see [`super::durable`]: a crash cannot leave a mismatched pair
+/// that is used).
 pub fn write_models(dir: &Path, fits: &[FitResult; 2], comment: &str) -> Result<()> {
+    let mut names = Vec::new();
+    let mut texts = Vec::new();
     for (fit, side) in fits.iter().zip(SIDES) {
         let ext = match fit.model.kind {
             ModelKind::Cahvore { .. } => "cahvore",
             _ => "cahvor",
         };
-        let path = dir.join(format!("{side}.{ext}"));
+        names.push(format!("{side}.{ext}"));
         let mut file = ModelFile::new(fit.model.clone());
         file.comment = vec![format!("{comment}, {side} camera, metres")];
-        file.write(&path)
-            .with_context(|| format!("writing {}", path.display()))?;
+        texts.push(
+            file.to_text()
+                .with_context(|| format!("the {side} model"))?,
+        );
     }
-    Ok(())
+    super::durable::write_model_pair(dir, [&names[0], &names[1]], [&texts[0], &texts[1]])
+        .with_context(|| format!("writing the model pair into {}", dir.display()))
 }
 
 fn camera_json(fit: &FitResult, samples: usize, coverage: &ImageCoverage) -> Value {

@@ -18,6 +18,7 @@ use vision::stereo::{correlate, StereoConfig};
 /// The left and right models of a models folder: `left.cahvor[e]` and `right.cahvor[e]`, or
 /// the `static-`/`online-` prefixed names `hips demo` writes (static preferred).
 pub fn load_models(dir: &Path) -> Result<[CameraModel; 2]> {
+    super::durable::check_model_pair(dir)?;
     let find = |side: &str| -> Result<CameraModel> {
         for prefix in ["", "static-", "online-"] {
             for ext in ["cahvore", "cahvor"] {

@@ -59,11 +59,9 @@ impl Plan {
     /// Write `plan.json` into `dir`.
     pub fn write(&self, dir: &Path) -> Result<()> {
         let path = dir.join(PLAN_FILE);
-        let tmp = dir.join(format!("{PLAN_FILE}.tmp"));
-        std::fs::write(&tmp, serde_json::to_string_pretty(self)?)
-            .with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
-        Ok(())
+        // fsync'ed before the rename and the folder after it: resume needs this file whole.
+        super::durable::write_synced(&path, serde_json::to_string_pretty(self)?.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))
     }
 
     /// Read `plan.json` from `dir`.

@@ -162,7 +162,18 @@ impl ServoBus {
                         s.heard_instruction();
                     }
                 }
-                self.dispatch(p)
+                if p.id != BROADCAST_ID && self.faults.take_corrupt_instruction(p.id) {
+                    self.stats.bad_crc += 1;
+                    match self.servo(p.id) {
+                        Some(s) => vec![(
+                            p.id,
+                            encode_status(p.id, s.error_byte(Some(StatusError::Crc)), &[]),
+                        )],
+                        None => Vec::new(),
+                    }
+                } else {
+                    self.dispatch(p)
+                }
             }
         };
         let now = self.clock.now();

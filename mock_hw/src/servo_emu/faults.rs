@@ -43,6 +43,14 @@ pub enum Fault {
         /// Extra wait before the reply.
         delay: Duration,
     },
+    /// The next `count` unicast instructions to the servo arrive corrupted on its side: it
+    /// answers with status error 3 (CRC) and does nothing, as a servo does after line noise.
+    CorruptInstructions {
+        /// The servo.
+        id: u8,
+        /// How many instructions.
+        count: u32,
+    },
     /// From emulator time `from` on, the servo answers nothing (a cut cable, a dead servo).
     Silent {
         /// The servo.
@@ -108,6 +116,19 @@ impl FaultPlan {
     /// Faults still pending.
     pub fn pending(&self) -> &[Fault] {
         &self.faults
+    }
+
+    /// Whether this unicast instruction to `id` is to be taken as corrupted (counted down).
+    pub fn take_corrupt_instruction(&mut self, id: u8) -> bool {
+        for f in &mut self.faults {
+            if let Fault::CorruptInstructions { id: t, count } = f {
+                if *t == id && *count > 0 {
+                    *count -= 1;
+                    return true;
+                }
+            }
+        }
+        false
     }
 
     /// Whether servo `id` is silent at time `now`.
