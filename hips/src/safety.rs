@@ -112,6 +112,51 @@ impl SafetyLimits {
     }
 }
 
+impl SafetyLimits {
+    /// Check the straight joint-space path from `from_rad` to `to_rad` (what a position-mode
+    /// servo arm moves along, all joints starting and ending together) at least once per
+    /// degree of the largest joint motion: every intermediate pose's joints within the limits
+    /// and its nominal fiducial inside the box. The error of a refused pose says which step of
+    /// the path and the joint angles (deg). Nothing is sent anywhere.
+    pub fn check_path<K: Kinematics>(
+        &self,
+        kinematics: &K,
+        from_rad: &[f64],
+        to_rad: &[f64],
+    ) -> Result<()> {
+        self.check_goal(kinematics, to_rad)?;
+        if from_rad.len() != to_rad.len() || from_rad.iter().any(|v| !v.is_finite()) {
+            // The start is what the arm reports; a bad reading is the caller's to refuse.
+            return Ok(());
+        }
+        let largest = from_rad
+            .iter()
+            .zip(to_rad)
+            .map(|(a, b)| (b - a).abs())
+            .fold(0.0, f64::max);
+        let steps = (largest.to_degrees().ceil() as usize).max(1);
+        for i in 1..steps {
+            let t = i as f64 / steps as f64;
+            let q: Vec<f64> = from_rad
+                .iter()
+                .zip(to_rad)
+                .map(|(a, b)| a + t * (b - a))
+                .collect();
+            self.check_goal(kinematics, &q).map_err(|e| {
+                let deg: Vec<String> = q.iter().map(|v| format!("{:.2}", v.to_degrees())).collect();
+                HipsError::InvalidSetting {
+                    what: format!(
+                        "the path to the goal, step {i} of {steps} at joints [{}] deg",
+                        deg.join(", ")
+                    ),
+                    reason: e.to_string(),
+                }
+            })?;
+        }
+        Ok(())
+    }
+}
+
 /// An [`Arm`] that checks every goal against [`SafetyLimits`] before passing it on; a refused
 /// goal never reaches the wrapped arm. Errors of the wrapped arm come back as
 /// [`HipsError::Hardware`].
@@ -280,6 +325,53 @@ mod tests {
         assert!(matches!(e, HipsError::JointCount { got: 1, .. }), "{e}");
         // Only the one good goal reached the arm.
         assert_eq!(arm.inner().sent, vec![vec![0.2, -0.3]]);
+    }
+
+    #[test]
+    fn a_path_that_leaves_the_box_between_good_ends_is_refused() {
+        // A fiducial whose height is 0.4 cos(q0 - q1) - 0.35 m: highest halfway along a
+        // path from (a, -a) to (-a, a).
+        struct Bent;
+        impl Kinematics for Bent {
+            fn dof(&self) -> usize {
+                2
+            }
+            fn fiducial_position(&self, q: &[f64]) -> Result<Vector3<f64>> {
+                Ok(Vector3::new(
+                    q[0] * 0.1,
+                    q[1] * 0.1,
+                    0.4 * (q[0] - q[1]).cos() - 0.35,
+                ))
+            }
+            fn inverse(
+                &self,
+                t: &Vector3<f64>,
+                _: Option<&Vector3<f64>>,
+                _: &[f64],
+            ) -> Result<Vec<f64>> {
+                Ok(vec![t[0], t[1]])
+            }
+        }
+        let l = limits();
+        // A goal outside the box (z = 0.4 cos(1.8) - 0.35 = -0.44 m) is refused as before.
+        let e = l.check_path(&Bent, &[0.0, 0.0], &[0.9, -0.9]).unwrap_err();
+        assert!(e.to_string().contains("outside the workspace"), "{e}");
+        // A path whose ends are inside but whose middle is not.
+        let mut wide = limits();
+        wide.workspace_min_m.z = -0.3;
+        wide.workspace_max_m.z = 0.04;
+        // Ends: q0 - q1 = ±0.8 → z = 0.4 cos(0.8) - 0.35 = -0.071 (inside); halfway q0 = q1
+        // → z = 0.05 (outside).
+        let e = wide
+            .check_path(&Bent, &[0.4, -0.4], &[-0.4, 0.4])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("the path to the goal, step") && e.contains("joints ["),
+            "{e}"
+        );
+        wide.check_goal(&Bent, &[-0.4, 0.4]).unwrap();
+        wide.check_path(&Bent, &[0.4, -0.4], &[0.3, -0.3]).unwrap();
     }
 
     #[test]

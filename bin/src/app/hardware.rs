@@ -142,6 +142,10 @@ impl Arm for RigArm {
             limits.check_goal(kinematics, goal_rad)?;
         }
         let from = self.read_joints()?;
+        if let Some((kinematics, limits)) = &self.guard {
+            // Every degree of the way, before the first byte.
+            limits.check_path(kinematics, &from, goal_rad)?;
+        }
         let travel = from
             .iter()
             .zip(goal_rad)
