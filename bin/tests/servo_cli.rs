@@ -19,6 +19,60 @@ fn hips(args: &[&str]) -> (bool, String, String) {
 }
 
 #[test]
+fn a_goal_outside_the_servo_limits_is_refused_unless_forced() {
+    let emu =
+        ServoEmulator::start(EmulatorConfig::for_tests(ServoModel::Xm430W350, &[1, 2])).unwrap();
+    {
+        let mut bus = emu.bus();
+        let s = bus.servo_mut(2).unwrap();
+        s.set_register(52, 4, 1000);
+        s.set_register(48, 4, 3000);
+    }
+    let port = emu.port().display().to_string();
+    let bus = ["--port", port.as_str(), "--timeout-ms", "50"];
+    let (ok, _, err) = hips(
+        &[
+            &["servo", "write", "--ids", "1,2", "goal_position", "3500"],
+            &bus[..],
+        ]
+        .concat(),
+    );
+    assert!(
+        !ok && err.contains("servo 2") && err.contains("[1000, 3000]"),
+        "{err}"
+    );
+    assert_eq!(
+        emu.bus().servo(1).unwrap().goal(),
+        2048,
+        "servo 1 was written"
+    );
+    let (ok, _, err) = hips(
+        &[
+            &["servo", "write", "--ids", "1", "goal_position", "2500"],
+            &bus[..],
+        ]
+        .concat(),
+    );
+    assert!(ok, "{err}");
+    let (ok, _, err) = hips(
+        &[
+            &[
+                "servo",
+                "write",
+                "--ids",
+                "1",
+                "goal_position",
+                "4095",
+                "--force",
+            ],
+            &bus[..],
+        ]
+        .concat(),
+    );
+    assert!(ok, "{err}");
+}
+
+#[test]
 fn scan_read_write_reboot_against_the_emulator() {
     let mut cfg = EmulatorConfig::for_tests(ServoModel::Xl330M288, &[1, 2, 5]);
     cfg.return_delay_code = 250;
@@ -60,12 +114,21 @@ fn scan_read_write_reboot_against_the_emulator() {
 
     let (ok, _, err) = hips(
         &[
-            &["servo", "write", "--ids", "1", "goal_position", "5000"],
+            &[
+                "servo",
+                "write",
+                "--ids",
+                "1",
+                "goal_position",
+                "5000",
+                "--force",
+            ],
             &bus[..],
         ]
         .concat(),
     );
     assert!(!ok);
+    // Past the host's check (--force), the servo's own limit still refuses it.
     assert!(err.contains("data limit error"), "{err}");
 
     let (ok, _, err) = hips(&[&["servo", "torque", "--ids", "2", "on"], &bus[..]].concat());

@@ -110,7 +110,15 @@ fn a_torque_off_request_while_idle_is_done_by_the_keeper() {
         asked.elapsed().as_secs_f64() * 1e3
     );
     assert!(token.torque_off_confirmed());
-    assert!(emu.bus().servos().iter().all(|s| !s.torque_on()));
+    // A sync write has no reply: give the emulator's thread a moment to read it off the pty.
+    let start = Instant::now();
+    while emu.bus().servos().iter().any(|s| s.torque_on()) {
+        assert!(
+            start.elapsed() < Duration::from_millis(500),
+            "torque still on"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
 }
 
 #[test]

@@ -91,6 +91,10 @@ enum ServoCommand {
         /// Raw register value.
         #[arg(allow_negative_numbers = true)]
         value: i64,
+        /// Write a goal_position outside the servo's own Min/Max Position Limit (52/48)
+        /// anyway (the servo itself may still refuse it in position mode).
+        #[arg(long)]
+        force: bool,
     },
     /// Turn torque on or off.
     Torque {
@@ -123,12 +127,14 @@ pub fn run(args: ServoArgs) -> anyhow::Result<()> {
             ids,
             register,
             value,
-        } => write(&bus, &ids, &register, value),
+            force,
+        } => write(&bus, &ids, &register, value, force),
         ServoCommand::Torque { bus, ids, state } => write(
             &bus,
             &ids,
             reg::TORQUE_ENABLE.name,
             i64::from(matches!(state, OnOff::On)),
+            false,
         ),
         ServoCommand::Reboot { bus, ids } => reboot(&bus, &ids),
     }
@@ -321,7 +327,7 @@ fn read(bus: &BusArgs, ids: &str, name: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn write(bus: &BusArgs, ids: &str, name: &str, value: i64) -> anyhow::Result<()> {
+fn write(bus: &BusArgs, ids: &str, name: &str, value: i64, force: bool) -> anyhow::Result<()> {
     let r = register(name)?;
     if !r.writable {
         bail!("{} ({}) is read-only", r.name, r.address);
@@ -329,9 +335,27 @@ fn write(bus: &BusArgs, ids: &str, name: &str, value: i64) -> anyhow::Result<()>
     let bytes = reg::encode(value, r.size)
         .ok_or_else(|| anyhow!("{value} does not fit in {} ({} bytes)", r.name, r.size))?;
     let mut link = open(bus)?;
+    let ids = parse_ids(ids)?;
+    if r.address == reg::GOAL_POSITION.address && !force {
+        // A goal moves the servo: refuse one outside its own limits before anything is sent.
+        for &id in &ids {
+            let limit = |l: &mut drivers::dynamixel::ServoLink, x: reg::Register| {
+                l.read(id, x.address, x.size, x.name)
+                    .map(|rep| reg::decode(&rep.data))
+            };
+            let lo = limit(&mut link, reg::MIN_POSITION_LIMIT)?;
+            let hi = limit(&mut link, reg::MAX_POSITION_LIMIT)?;
+            if value < lo || value > hi {
+                bail!(
+                    "servo {id}: goal_position {value} is outside its position limits \
+                     [{lo}, {hi}] (registers 52/48); nothing was written (--force to write it anyway)"
+                );
+            }
+        }
+    }
     let mut out = Vec::new();
     let mut text = String::new();
-    for id in parse_ids(ids)? {
+    for id in ids {
         link.write(id, r.address, &bytes, r.name).map_err(|e| {
             let hint = if r.address < 64 {
                 " (EEPROM: turn torque off first: hips servo torque off)"
