@@ -74,6 +74,10 @@ impl Arm for MockArm {
     fn stop(&mut self) -> std::result::Result<(), MockError> {
         Ok(())
     }
+    fn torque_off(&mut self) -> std::result::Result<(), MockError> {
+        Ok(())
+    }
+    fn set_stop_token(&mut self, _token: crate::hardware::StopToken) {}
 }
 
 struct MockCameras(Rc<RefCell<World>>);
@@ -529,6 +533,10 @@ impl Arm for NanReading {
     fn stop(&mut self) -> std::result::Result<(), MockError> {
         Ok(())
     }
+    fn torque_off(&mut self) -> std::result::Result<(), MockError> {
+        Ok(())
+    }
+    fn set_stop_token(&mut self, _token: crate::hardware::StopToken) {}
 }
 
 #[test]
