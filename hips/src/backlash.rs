@@ -1,26 +1,36 @@
 //! Backlash characterisation: the analysis behind `hips backlash`.
 //!
-//! Each joint is brought to a set of angles from both directions while the others hold. At each
-//! stop the fiducial is measured with the cameras (through the HIPS models) and turned into a
-//! *measured* joint angle (the angle about the joint's axis that best explains the triangulated
-//! fiducial, the other joints at their read values), and the encoder is read. A dead band of
-//! width b makes the joint stop b/2 short of the goal on each side, so the measured angle
-//! approached from above exceeds the one approached from below by b, while a motor-side encoder
-//! does not see it. The backlash is therefore estimated, per joint, as the mean over the test
-//! angles of
+//! Each joint is brought to a set of angles from both directions while the others hold (the
+//! run: [`crate::backlash_run`]; where and how often: [`crate::backlash_plan`]). A dead band of
+//! width b makes the link stop b/2 short of the goal on each side, so the link approached from
+//! above sits b further along the joint's rotation than the link approached from below, while
+//! an encoder on the motor side of the play does not see it.
+//!
+//! At each stop the fiducial's feature points — a tag's four corners, or a blob's centre — are
+//! triangulated through the HIPS camera models into world points `p_i` (m) with covariances
+//! `C_i` (m²). A rotation δθ of the joint about its axis (unit `z` through `o`, nominal
+//! kinematics at the read joint angles) moves each point by `d_i δθ`, `d_i = z × (p_i − o)`
+//! (m/rad). The two stops of a pair (same goal, both approaches) then give the camera
+//! hysteresis by weighted least squares over the points:
 //!
 //! ```text
-//! b_i = (measured_down − measured_up) − (encoder_down − encoder_up)
+//! Δθ_cam = Σ d_iᵀ W_i (p_i,down − p_i,up) / Σ d_iᵀ W_i d_i,   W_i = (C_i,up + C_i,down)⁻¹
+//! σ²(Δθ_cam) = 1 / Σ d_iᵀ W_i d_i
 //! ```
 //!
-//! ("down" = approached from above, moving in −angle; "up" = from below). Its uncertainty is
-//! the larger of two estimates of the standard error of that mean: the spread of `b_i` over the
-//! angles, and the measured angles' own σ (from the triangulation covariance) propagated. The
-//! plain camera hysteresis (measured_down − measured_up) is reported too: an output-side
-//! encoder (as in Dynamixel X servos) already contains part of it.
+//! This uses the fiducial's pose and its position together: the corners' motion relative to
+//! each other is the tag's rotation, their common motion its translation, each weighted by how
+//! well the stereo pair resolves it. A joint whose axis passes through the tag (a wrist roll)
+//! is still measured, through the corners' lever of half the tag's side. Model and kinematic
+//! errors are the same at both stops of a pair and drop out of the difference.
 //!
-//! The run that produces the stops is [`crate::backlash_run`].
+//! Per pair the backlash not seen by the encoder is `b_i = Δθ_cam − (enc_down − enc_up)`. The
+//! joint's estimate is the inverse-variance weighted mean of the `b_i`, with σ the larger of
+//! the propagated σ and the standard error from the pairs' spread. A joint whose σ exceeds the
+//! run's limit is reported as not observable, with the reason, instead of as a number; a
+//! clearly negative estimate is a finding about the data, not a backlash.
 
+use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{HipsError, Result};
@@ -35,6 +45,18 @@ pub enum Approach {
     Down,
 }
 
+/// One triangulated feature point of the fiducial at a stop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeasuredPoint {
+    /// The point (world frame of the nominal kinematics, m).
+    pub position_m: Vector3<f64>,
+    /// Its covariance (m²), from the pixel noise of the mean over the stop's captures.
+    pub covariance_m2: Matrix3<f64>,
+    /// How the point moves with the joint under test (m/rad): `z × (p − o)` about the joint's
+    /// nominal axis, or the nominal FK derivative for a centre without a chain.
+    pub velocity_m_per_rad: Vector3<f64>,
+}
+
 /// One stop of a characterisation run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BacklashStop {
@@ -46,11 +68,50 @@ pub struct BacklashStop {
     pub approach: Approach,
     /// The encoder's angle at rest (rad).
     pub encoder_rad: f64,
-    /// The angle measured through the cameras (rad); `None` when the fiducial was not seen.
+    /// The angle measured through the cameras from the fiducial's centre (rad), the joint's
+    /// angle whose nominal FK comes closest to the triangulated centre; `None` when the
+    /// fiducial was not seen. Absolute, so it carries the models' bias: for the plot.
     pub measured_rad: Option<f64>,
     /// 1σ of `measured_rad` from the triangulation covariance (rad), when known.
     #[serde(default)]
     pub measured_sigma_rad: Option<f64>,
+    /// The fiducial's triangulated feature points (a tag's corners in the tracker's order, or
+    /// the centre); empty when not seen, or for stops recorded before points were kept.
+    #[serde(default)]
+    pub points: Vec<MeasuredPoint>,
+}
+
+/// Why a joint's backlash could not be measured with this set-up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Unobservable {
+    /// The fiducial was not seen from both directions at enough test angles.
+    View,
+    /// The fiducial sits too close to the joint's axis for its motion to show.
+    Lever,
+    /// Only the tag's own rotation shows the joint, and the tag is too small for it.
+    TagSize,
+}
+
+/// What the run found for one joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum BacklashStatus {
+    /// `backlash_deg` ± `backlash_sigma_deg` is the joint's backlash.
+    Measured,
+    /// The σ is above the limit: no number is reported.
+    NotObservable {
+        /// The main reason.
+        reason: Unobservable,
+        /// The reason in words, with the numbers behind it.
+        detail: String,
+    },
+    /// The cameras saw clearly less hysteresis than the encoder: a finding about the data
+    /// (encoder noise or a moving hold pose), not a backlash value.
+    Negative {
+        /// The finding in words.
+        detail: String,
+    },
 }
 
 /// The backlash estimate of one joint.
@@ -58,14 +119,17 @@ pub struct BacklashStop {
 pub struct JointBacklash {
     /// The joint (chain index).
     pub joint: usize,
-    /// Backlash not seen by the encoder (deg).
+    /// Whether `backlash_deg` is a measurement (see [`BacklashStatus`]).
+    pub status: BacklashStatus,
+    /// Backlash not seen by the encoder (deg): the estimate, whatever the status.
     pub backlash_deg: f64,
     /// 1σ of `backlash_deg` (deg): the larger of `spread_sigma_deg` and
     /// `propagated_sigma_deg` (whichever is known); NaN when neither is.
     pub backlash_sigma_deg: f64,
-    /// Standard error of the mean of the per-angle values (deg); NaN with one angle.
+    /// Standard error of the weighted mean from the pairs' spread (deg); NaN with one pair.
     pub spread_sigma_deg: f64,
-    /// σ of the mean propagated from the measured angles' σ (deg); NaN when a stop has none.
+    /// σ of the weighted mean propagated from the points' covariances (deg); NaN when a pair
+    /// has none.
     pub propagated_sigma_deg: f64,
     /// Hysteresis seen by the cameras alone (deg).
     pub camera_hysteresis_deg: f64,
@@ -73,155 +137,328 @@ pub struct JointBacklash {
     pub encoder_hysteresis_deg: f64,
     /// Number of angles with both approaches measured.
     pub pairs: usize,
-    /// Per-angle values: (goal in deg, b_i in deg).
+    /// Per-pair values: (goal in deg, b_i in deg).
     pub per_angle_deg: Vec<(f64, f64)>,
+    /// Median distance of the fiducial's centre from the joint's axis over the stops (m, the
+    /// centre's motion per radian of the joint); NaN when no point was kept.
+    pub fiducial_lever_m: f64,
+    /// The backlash at the tool point (mm) over the rig's working volume, when the caller
+    /// knows the tool's lever ([`JointBacklash::with_tool_lever`]).
+    #[serde(default)]
+    pub at_tool_mm: Option<f64>,
+    /// 1σ of `at_tool_mm` (mm).
+    #[serde(default)]
+    pub at_tool_sigma_mm: Option<f64>,
+}
+
+impl JointBacklash {
+    /// Fill in the backlash at the tool for a tool point `lever_m` (m) from the joint's axis.
+    pub fn with_tool_lever(mut self, lever_m: f64) -> Self {
+        if lever_m.is_finite() && lever_m >= 0.0 {
+            self.at_tool_mm = Some(self.backlash_deg.to_radians() * lever_m * 1e3);
+            self.at_tool_sigma_mm = Some(self.backlash_sigma_deg.to_radians() * lever_m * 1e3);
+        }
+        self
+    }
+}
+
+/// Settings of the analysis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AnalysisOptions {
+    /// Above this σ (deg) a joint is reported as not observable.
+    pub max_sigma_deg: f64,
+    /// Pairs needed for a result, as a fraction of the test angles planned (0–1).
+    pub min_pair_fraction: f64,
+    /// Test angles planned per joint (for `min_pair_fraction`).
+    pub angles_planned: usize,
+    /// Fiducials closer to the axis than this (m) are "lever" (or "tag size") limited.
+    pub min_lever_m: f64,
+}
+
+impl Default for AnalysisOptions {
+    fn default() -> Self {
+        Self {
+            max_sigma_deg: 0.1,
+            min_pair_fraction: 0.5,
+            angles_planned: 0,
+            min_lever_m: 0.03,
+        }
+    }
+}
+
+/// Camera hysteresis of one pair (rad) and its variance (rad²) from the points, `None` when
+/// the two stops do not carry the same points or the points do not move with the joint.
+fn pair_from_points(up: &BacklashStop, down: &BacklashStop) -> Option<(f64, f64)> {
+    if up.points.is_empty() || up.points.len() != down.points.len() {
+        return None;
+    }
+    let mut info = 0.0;
+    let mut num = 0.0;
+    for (a, b) in up.points.iter().zip(&down.points) {
+        let w = (a.covariance_m2 + b.covariance_m2).try_inverse()?;
+        let d = 0.5 * (a.velocity_m_per_rad + b.velocity_m_per_rad);
+        let wd = w * d;
+        info += d.dot(&wd);
+        num += wd.dot(&(b.position_m - a.position_m));
+    }
+    // For a pure rotation the least-squares value along the mean tangent is 2·tan(Δθ/2):
+    // undo it, so a large hysteresis is not overstated (1e-5 relative at 1°).
+    (info.is_finite() && info > 0.0).then(|| (2.0 * (0.5 * num / info).atan(), 1.0 / info))
+}
+
+/// Camera hysteresis of one pair (rad) and its variance from the centre angles alone.
+fn pair_from_angles(up: &BacklashStop, down: &BacklashStop) -> Option<(f64, f64)> {
+    let (mu, md) = (up.measured_rad?, down.measured_rad?);
+    let var = match (up.measured_sigma_rad, down.measured_sigma_rad) {
+        (Some(a), Some(b)) => a * a + b * b,
+        _ => f64::NAN,
+    };
+    Some((md - mu, var))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 /// Estimate the backlash of every joint found in `stops`. A joint without a single angle
-/// measured from both directions is an error naming it.
-pub fn analyse(stops: &[BacklashStop]) -> Result<Vec<JointBacklash>> {
+/// measured from both directions is reported as not observable (view).
+pub fn analyse(stops: &[BacklashStop], options: &AnalysisOptions) -> Result<Vec<JointBacklash>> {
     let mut joints: Vec<usize> = stops.iter().map(|s| s.joint).collect();
     joints.sort_unstable();
     joints.dedup();
-    let mut out = Vec::new();
-    for j in joints {
-        // Pair up and down stops by goal (goals compared to 1e-9 rad).
-        let mut per_angle = Vec::new();
-        let mut cam = Vec::new();
-        let mut enc = Vec::new();
-        let mut var_sum = 0.0;
-        let of_joint: Vec<&BacklashStop> = stops.iter().filter(|s| s.joint == j).collect();
-        for up in of_joint.iter().filter(|s| s.approach == Approach::Up) {
-            let Some(down) = of_joint
-                .iter()
-                .find(|s| s.approach == Approach::Down && (s.goal_rad - up.goal_rad).abs() < 1e-9)
-            else {
-                continue;
-            };
-            let (Some(mu), Some(md)) = (up.measured_rad, down.measured_rad) else {
-                continue;
-            };
-            let c = md - mu;
-            let e = down.encoder_rad - up.encoder_rad;
-            for (what, v) in [("measured", c), ("encoder", e)] {
-                if !v.is_finite() {
-                    return Err(HipsError::NotFinite {
-                        what: format!("joint {j} {what} angle at goal {} rad", up.goal_rad),
-                        value: v,
-                    });
-                }
-            }
-            var_sum += match (up.measured_sigma_rad, down.measured_sigma_rad) {
-                (Some(a), Some(b)) => a * a + b * b,
-                _ => f64::NAN,
-            };
-            per_angle.push((up.goal_rad.to_degrees(), (c - e).to_degrees()));
-            cam.push(c);
-            enc.push(e);
+    joints
+        .into_iter()
+        .map(|j| analyse_joint(j, stops, options))
+        .collect()
+}
+
+fn analyse_joint(
+    j: usize,
+    stops: &[BacklashStop],
+    options: &AnalysisOptions,
+) -> Result<JointBacklash> {
+    let of_joint: Vec<&BacklashStop> = stops.iter().filter(|s| s.joint == j).collect();
+    // (goal deg, b_i rad, var rad², Δθ_cam rad, Δθ_enc rad)
+    let mut pairs: Vec<(f64, f64, f64, f64, f64)> = Vec::new();
+    let mut used = vec![false; of_joint.len()];
+    for (ui, up) in of_joint.iter().enumerate() {
+        if up.approach != Approach::Up || used[ui] {
+            continue;
         }
-        if per_angle.is_empty() {
-            return Err(HipsError::Backlash {
-                joint: j,
-                reason: "no angle was measured from both directions (fiducial not seen?)".into(),
-            });
-        }
-        let n = per_angle.len() as f64;
-        let b: Vec<f64> = per_angle.iter().map(|p| p.1).collect();
-        let mean = b.iter().sum::<f64>() / n;
-        let spread = if per_angle.len() > 1 {
-            (b.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt()
-        } else {
-            f64::NAN
+        // Pair with the first unused down stop at the same goal (goals compared to 1e-9 rad),
+        // so repeated passes over the same angle make pairs of their own.
+        let Some(di) = of_joint.iter().enumerate().position(|(k, s)| {
+            !used[k] && s.approach == Approach::Down && (s.goal_rad - up.goal_rad).abs() < 1e-9
+        }) else {
+            continue;
         };
-        let propagated = (var_sum.sqrt() / n).to_degrees();
-        // f64::max ignores a NaN operand; both NaN stays NaN.
-        let sigma = spread.max(propagated);
-        out.push(JointBacklash {
+        used[ui] = true;
+        used[di] = true;
+        let down = of_joint[di];
+        let Some((cam, var)) = pair_from_points(up, down).or_else(|| pair_from_angles(up, down))
+        else {
+            continue;
+        };
+        let enc = down.encoder_rad - up.encoder_rad;
+        for (what, v) in [("camera", cam), ("encoder", enc)] {
+            if !v.is_finite() {
+                return Err(HipsError::NotFinite {
+                    what: format!("joint {j} {what} hysteresis at goal {} rad", up.goal_rad),
+                    value: v,
+                });
+            }
+        }
+        pairs.push((up.goal_rad.to_degrees(), cam - enc, var, cam, enc));
+    }
+    let lever = median(
+        of_joint
+            .iter()
+            .filter(|s| !s.points.is_empty())
+            .map(|s| {
+                let n = s.points.len() as f64;
+                (s.points
+                    .iter()
+                    .map(|p| p.velocity_m_per_rad)
+                    .sum::<Vector3<f64>>()
+                    / n)
+                    .norm()
+            })
+            .collect(),
+    );
+    let tag_radius = median(
+        of_joint
+            .iter()
+            .filter(|s| s.points.len() > 1)
+            .map(|s| {
+                let n = s.points.len() as f64;
+                let c = s.points.iter().map(|p| p.position_m).sum::<Vector3<f64>>() / n;
+                s.points
+                    .iter()
+                    .map(|p| (p.position_m - c).norm())
+                    .sum::<f64>()
+                    / n
+            })
+            .collect(),
+    );
+    let planned = options.angles_planned.max(1);
+    if pairs.is_empty() {
+        return Ok(JointBacklash {
             joint: j,
-            backlash_deg: mean,
-            backlash_sigma_deg: sigma,
-            spread_sigma_deg: spread,
-            propagated_sigma_deg: propagated,
-            camera_hysteresis_deg: (cam.iter().sum::<f64>() / n).to_degrees(),
-            encoder_hysteresis_deg: (enc.iter().sum::<f64>() / n).to_degrees(),
-            pairs: per_angle.len(),
-            per_angle_deg: per_angle,
+            status: BacklashStatus::NotObservable {
+                reason: Unobservable::View,
+                detail: format!(
+                    "the fiducial was not seen from both directions at any of the {planned} test \
+                     angles: choose a hold pose where both cameras see it"
+                ),
+            },
+            backlash_deg: f64::NAN,
+            backlash_sigma_deg: f64::NAN,
+            spread_sigma_deg: f64::NAN,
+            propagated_sigma_deg: f64::NAN,
+            camera_hysteresis_deg: f64::NAN,
+            encoder_hysteresis_deg: f64::NAN,
+            pairs: 0,
+            per_angle_deg: Vec::new(),
+            fiducial_lever_m: lever,
+            at_tool_mm: None,
+            at_tool_sigma_mm: None,
         });
     }
-    Ok(out)
+    let weighted = pairs.iter().all(|p| p.2.is_finite() && p.2 > 0.0);
+    let w: Vec<f64> = pairs
+        .iter()
+        .map(|p| if weighted { 1.0 / p.2 } else { 1.0 })
+        .collect();
+    let sw: f64 = w.iter().sum();
+    let mean = |f: fn(&(f64, f64, f64, f64, f64)) -> f64| {
+        pairs.iter().zip(&w).map(|(p, w)| w * f(p)).sum::<f64>() / sw
+    };
+    let b = mean(|p| p.1);
+    let n = pairs.len() as f64;
+    let spread = if pairs.len() > 1 {
+        let ss: f64 = pairs
+            .iter()
+            .zip(&w)
+            .map(|(p, w)| w * (p.1 - b).powi(2))
+            .sum();
+        (ss / ((n - 1.0) * sw)).sqrt()
+    } else {
+        f64::NAN
+    };
+    let propagated = if weighted {
+        (1.0 / sw).sqrt()
+    } else {
+        f64::NAN
+    };
+    // f64::max ignores a NaN operand; both NaN stays NaN.
+    let sigma = spread.max(propagated).to_degrees();
+    let b_deg = b.to_degrees();
+    let status = status_of(
+        j,
+        b_deg,
+        sigma,
+        pairs.len(),
+        planned,
+        lever,
+        tag_radius,
+        options,
+    );
+    Ok(JointBacklash {
+        joint: j,
+        status,
+        backlash_deg: b_deg,
+        backlash_sigma_deg: sigma,
+        spread_sigma_deg: spread.to_degrees(),
+        propagated_sigma_deg: propagated.to_degrees(),
+        camera_hysteresis_deg: mean(|p| p.3).to_degrees(),
+        encoder_hysteresis_deg: mean(|p| p.4).to_degrees(),
+        pairs: pairs.len(),
+        per_angle_deg: pairs.iter().map(|p| (p.0, p.1.to_degrees())).collect(),
+        fiducial_lever_m: lever,
+        at_tool_mm: None,
+        at_tool_sigma_mm: None,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn status_of(
+    j: usize,
+    b_deg: f64,
+    sigma_deg: f64,
+    pairs: usize,
+    planned: usize,
+    lever_m: f64,
+    tag_radius_m: f64,
+    options: &AnalysisOptions,
+) -> BacklashStatus {
+    let seen_fraction = pairs as f64 / planned as f64;
+    let noisy = !(sigma_deg <= options.max_sigma_deg);
+    if seen_fraction < options.min_pair_fraction {
+        return BacklashStatus::NotObservable {
+            reason: Unobservable::View,
+            detail: format!(
+                "the fiducial was seen from both directions at only {pairs} of {planned} test \
+                 angles: choose a hold pose where both cameras see it over the whole test range"
+            ),
+        };
+    }
+    if noisy {
+        let (reason, why) = if lever_m < options.min_lever_m && tag_radius_m.is_finite() {
+            (
+                Unobservable::TagSize,
+                format!(
+                    "the fiducial sits {:.0} mm from the joint's axis, so only the tag's own \
+                     rotation shows the joint, over its corners' {:.0} mm: a larger tag, or one \
+                     mounted off the axis",
+                    lever_m * 1e3,
+                    tag_radius_m * 1e3
+                ),
+            )
+        } else if lever_m < options.min_lever_m || !lever_m.is_finite() {
+            (
+                Unobservable::Lever,
+                format!(
+                    "the fiducial sits {:.0} mm from the joint's axis: mount it farther out",
+                    lever_m * 1e3
+                ),
+            )
+        } else {
+            (
+                Unobservable::View,
+                format!(
+                    "the fiducial moves {:.0} mm per radian but the cameras resolve that motion \
+                     poorly from here (mostly along their line of sight, or far away): another \
+                     hold pose, more captures, or a wider camera baseline",
+                    lever_m * 1e3
+                ),
+            )
+        };
+        return BacklashStatus::NotObservable {
+            reason,
+            detail: format!(
+                "joint {j}: σ {sigma_deg:.3}° is above the {:.3}° limit; {why}",
+                options.max_sigma_deg
+            ),
+        };
+    }
+    if b_deg + 2.0 * sigma_deg < 0.0 {
+        return BacklashStatus::Negative {
+            detail: format!(
+                "joint {j}: the cameras saw {:.3}° ± {sigma_deg:.3}° less hysteresis than the \
+                 encoder — a dead band cannot be negative, so the hold pose moved between the \
+                 two approaches (a joint under test that drags another, or a loose mount), or \
+                 the encoder reads past the play",
+                -b_deg
+            ),
+        };
+    }
+    BacklashStatus::Measured
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn stop(
-        joint: usize,
-        goal_deg: f64,
-        approach: Approach,
-        b_deg: f64,
-        noise: f64,
-    ) -> BacklashStop {
-        let half = b_deg.to_radians() / 2.0;
-        let goal = goal_deg.to_radians();
-        let truth = match approach {
-            Approach::Up => goal - half,
-            Approach::Down => goal + half,
-        };
-        BacklashStop {
-            joint,
-            goal_rad: goal,
-            approach,
-            encoder_rad: goal,
-            measured_rad: Some(truth + noise),
-            measured_sigma_rad: Some(1e-4),
-        }
-    }
-
-    #[test]
-    fn a_dead_band_is_recovered_per_joint() {
-        let mut stops = Vec::new();
-        let noise = [1e-4, -2e-4, 0.5e-4, 1.5e-4, -1e-4];
-        for (k, g) in [-20.0, -10.0, 0.0, 10.0, 20.0].into_iter().enumerate() {
-            stops.push(stop(0, g, Approach::Up, 0.25, noise[k]));
-            stops.push(stop(0, g, Approach::Down, 0.25, -noise[k]));
-            stops.push(stop(2, g, Approach::Up, 0.9, 0.0));
-            stops.push(stop(2, g, Approach::Down, 0.9, 0.0));
-        }
-        let r = analyse(&stops).unwrap();
-        assert_eq!(r.len(), 2);
-        assert!((r[0].backlash_deg - 0.25).abs() < 3.0 * r[0].backlash_sigma_deg + 1e-9);
-        assert!(r[0].backlash_sigma_deg > 0.0);
-        assert!(r[0].backlash_sigma_deg >= r[0].spread_sigma_deg);
-        // σ 1e-4 rad per stop, 5 pairs: √(5·2·1e-8)/5 rad.
-        let prop = (5.0 * 2e-8f64).sqrt() / 5.0;
-        assert!((r[0].propagated_sigma_deg - prop.to_degrees()).abs() < 1e-12);
-        assert!((r[1].backlash_sigma_deg - prop.to_degrees()).abs() < 1e-12);
-        assert!((r[1].backlash_deg - 0.9).abs() < 1e-9);
-        assert_eq!(r[1].pairs, 5);
-    }
-
-    #[test]
-    fn an_encoder_that_sees_the_play_leaves_no_hidden_backlash() {
-        let mut stops = Vec::new();
-        for g in [0.0, 10.0] {
-            for a in [Approach::Up, Approach::Down] {
-                let mut s = stop(1, g, a, 0.5, 0.0);
-                s.encoder_rad = s.measured_rad.unwrap();
-                stops.push(s);
-            }
-        }
-        let r = analyse(&stops).unwrap();
-        assert!(r[0].backlash_deg.abs() < 1e-9);
-        assert!((r[0].camera_hysteresis_deg - 0.5).abs() < 1e-9);
-    }
-
-    #[test]
-    fn a_joint_never_seen_from_both_sides_is_an_error_naming_it() {
-        let mut s = stop(3, 0.0, Approach::Down, 0.25, 0.0);
-        s.measured_rad = None;
-        let stops = vec![stop(3, 0.0, Approach::Up, 0.25, 0.0), s];
-        let e = analyse(&stops).unwrap_err().to_string();
-        assert!(e.contains("joint 3"), "{e}");
-    }
-}
+#[path = "backlash_tests.rs"]
+mod tests;

@@ -2,47 +2,48 @@
 //! traits (through a [`HipsLoop`] that holds the arm, cameras, tracker, nominal kinematics and
 //! the HIPS camera models).
 //!
-//! Each joint under test is brought to a set of angles from both directions while the others
-//! hold: for every test angle θ it goes to θ − overshoot then to θ (approach from below,
-//! [`Approach::Up`]), and to θ + overshoot then to θ ([`Approach::Down`]). At each stop the
-//! encoders are read (the arm's reading at rest) and the fiducial is measured with the cameras:
-//! its pixels are triangulated through the HIPS models into a 3-D point (world frame of the
-//! nominal kinematics, m) with its covariance from the pixel noise, and turned into the
-//! *measured* joint angle, the angle about the joint's axis whose nominal forward kinematics
-//! (other joints at their read values) comes closest to that point. The stops go to
-//! [`crate::backlash::analyse`].
+//! Each joint under test goes to its own hold pose (chosen by [`crate::backlash_plan`] where
+//! its motion shows most) and is brought to a set of angles from both directions while the
+//! others hold: for every test angle θ it goes to θ − overshoot then to θ (approach from
+//! below, [`Approach::Up`]), and to θ + overshoot then to θ ([`Approach::Down`]). At each stop
+//! the encoders are read (the arm's reading at rest) and the fiducial is captured the planned
+//! number of times. The mean pixels of its feature points (a tag's four corners, or the
+//! centre) are triangulated through the HIPS models into world points with covariances, and
+//! the centre into the *measured* joint angle for the plot. The pixel σ of those covariances is
+//! the pooled scatter of the captures about their stop means (the plan's σ with one capture
+//! per stop). The stops go to [`crate::backlash::analyse`].
 //!
 //! Why the model errors cancel: the two stops of a pair differ only by where the play left the
 //! link, so any bias of the models or of the nominal kinematics is the same in both and drops
 //! out of the up/down difference.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::backlash::{analyse, Approach, BacklashStop, JointBacklash};
+use crate::backlash::{
+    analyse, AnalysisOptions, Approach, BacklashStop, JointBacklash, MeasuredPoint,
+};
+use crate::backlash_plan::{centre_velocity, JointTest};
 use crate::camera::triangulate::{triangulate, TriangulationMethod};
 use crate::error::{HipsError, Result};
-use crate::hardware::{Arm, FiducialTracker, StereoCamera};
+use crate::hardware::{Arm, Detection, FiducialTracker, StereoCamera};
 use crate::hips_loop::HipsLoop;
 use crate::planner::Kinematics;
 
 /// What to measure.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BacklashPlan {
-    /// Joints to test (chain indices), in order.
-    pub joints: Vec<usize>,
-    /// The pose the other joints hold while one is tested (rad, one value per joint); each
-    /// joint's test angles are centred on its value here.
-    pub hold_rad: Vec<f64>,
-    /// Test angles as offsets from the joint's hold angle (rad).
+    /// One test per joint, in order (hold pose, captures; see [`crate::backlash_plan`]).
+    pub tests: Vec<JointTest>,
+    /// Test angles as offsets from each joint's hold angle (rad).
     pub offsets_rad: Vec<f64>,
     /// How far past the test angle the joint goes before coming back to it (rad, > 0); must
     /// exceed the backlash to take up the play.
     pub overshoot_rad: f64,
-    /// σ of a fiducial detection (px), propagated through the triangulation.
+    /// σ of a fiducial detection (px) when a stop has a single capture (no scatter to pool).
     pub pixel_sigma_px: f64,
-    /// Captures averaged at each stop (≥ 1): the detection noise of the mean falls as 1/√n.
-    pub captures_per_stop: usize,
+    /// Above this σ (deg) a joint is reported as not observable.
+    pub max_sigma_deg: f64,
 }
 
 /// The outcome of a run.
@@ -54,6 +55,9 @@ pub struct BacklashRun {
     pub joints: Vec<JointBacklash>,
     /// Stops where the fiducial was not seen in both images (no measured angle).
     pub misses: usize,
+    /// The pooled scatter of one detection's feature pixels about their stop means (px),
+    /// when stops had several captures; the covariances use it.
+    pub measured_pixel_sigma_px: Option<f64>,
 }
 
 impl BacklashPlan {
@@ -62,35 +66,48 @@ impl BacklashPlan {
             what: format!("backlash plan {what}"),
             reason,
         };
-        if self.hold_rad.len() != dof {
-            return Err(bad(
-                "hold pose",
-                format!("{} values for an arm of {dof} joints", self.hold_rad.len()),
-            ));
+        if self.tests.is_empty() {
+            return Err(bad("joints", "no joint to test".into()));
+        }
+        for t in &self.tests {
+            if t.hold_rad.len() != dof {
+                return Err(bad(
+                    "hold pose",
+                    format!(
+                        "joint {}: {} values for an arm of {dof} joints",
+                        t.joint,
+                        t.hold_rad.len()
+                    ),
+                ));
+            }
+            if t.joint >= dof {
+                return Err(bad(
+                    "joints",
+                    format!(
+                        "joint {} does not exist (the arm has joints 0..{dof})",
+                        t.joint
+                    ),
+                ));
+            }
+            if t.captures == 0 {
+                return Err(bad(
+                    "captures per stop",
+                    format!("joint {}: must be ≥ 1", t.joint),
+                ));
+            }
         }
         if let Some((i, v)) = self
-            .hold_rad
+            .tests
             .iter()
+            .flat_map(|t| t.hold_rad.iter())
             .chain(&self.offsets_rad)
             .enumerate()
             .find(|(_, v)| !v.is_finite())
         {
             return Err(HipsError::NotFinite {
-                what: format!("backlash plan angle {i} (hold pose, then offsets)"),
+                what: format!("backlash plan angle {i} (hold poses, then offsets)"),
                 value: *v,
             });
-        }
-        if self.joints.is_empty() {
-            return Err(bad("joints", "no joint to test".into()));
-        }
-        if let Some(j) = self.joints.iter().find(|j| **j >= dof) {
-            return Err(bad(
-                "joints",
-                format!("joint {j} does not exist (the arm has joints 0..{dof})"),
-            ));
-        }
-        if self.captures_per_stop == 0 {
-            return Err(bad("captures per stop", "must be ≥ 1".into()));
         }
         if self.offsets_rad.is_empty() {
             return Err(bad("angles", "no test angle".into()));
@@ -105,6 +122,12 @@ impl BacklashPlan {
             return Err(bad(
                 "pixel sigma",
                 format!("{} px must be positive", self.pixel_sigma_px),
+            ));
+        }
+        if !(self.max_sigma_deg.is_finite() && self.max_sigma_deg > 0.0) {
+            return Err(bad(
+                "observability limit",
+                format!("{}° must be positive", self.max_sigma_deg),
             ));
         }
         Ok(())
@@ -183,10 +206,66 @@ fn move_arm<A: Arm>(
     })
 }
 
+/// The feature pixels of one capture, left and right: a tag's four corners when both images
+/// give them, else the centres by the loop's tag-centre rule.
+fn features(
+    pixels: &[Option<Vector2<f64>>; 2],
+    detections: &[Option<Detection>; 2],
+) -> Option<Vec<[Vector2<f64>; 2]>> {
+    if let [Some(l), Some(r)] = detections {
+        if let (Some(cl), Some(cr)) = (&l.corners, &r.corners) {
+            return Some((0..4).map(|k| [cl[k], cr[k]]).collect());
+        }
+    }
+    match pixels {
+        [Some(l), Some(r)] => Some(vec![[*l, *r]]),
+        _ => None,
+    }
+}
+
+/// Pooled squared scatter of feature pixels about their means: (Σ r², degrees of freedom).
+#[derive(Default)]
+struct Scatter {
+    sum_sq: f64,
+    dof: f64,
+}
+
+impl Scatter {
+    /// Add the captures of one stop (each the same features); returns their mean.
+    fn add(&mut self, captures: &[Vec<[Vector2<f64>; 2]>]) -> Vec<[Vector2<f64>; 2]> {
+        let n = captures.len() as f64;
+        let mut mean = captures[0].clone();
+        for f in mean.iter_mut() {
+            *f = [Vector2::zeros(), Vector2::zeros()];
+        }
+        for c in captures {
+            for (m, f) in mean.iter_mut().zip(c) {
+                m[0] += f[0] / n;
+                m[1] += f[1] / n;
+            }
+        }
+        if captures.len() > 1 {
+            for c in captures {
+                for (m, f) in mean.iter().zip(c) {
+                    self.sum_sq += (f[0] - m[0]).norm_squared() + (f[1] - m[1]).norm_squared();
+                }
+            }
+            // Two cameras × two coordinates per feature, n − 1 each.
+            self.dof += 4.0 * (n - 1.0) * mean.len() as f64;
+        }
+        mean
+    }
+
+    fn sigma_px(&self) -> Option<f64> {
+        (self.dof > 0.0).then(|| (self.sum_sq / self.dof).sqrt())
+    }
+}
+
 /// Run the characterisation on the loop's hardware with its current camera models (fitted, or
-/// nominal): every joint of `plan.joints` in turn, every test angle, both directions, then back
-/// to the hold pose. `on_stop` is called after every stop (progress). The result's stops are
-/// analysed with [`analyse`].
+/// nominal): every joint test of the plan in turn, at its hold pose, every test angle, both
+/// directions, then back to the hold pose. `on_stop` is called after every stop (progress;
+/// its covariances use the plan's pixel σ, rescaled to the measured scatter in the result).
+/// The result's stops are analysed with [`analyse`].
 pub fn run_backlash<A, C, T, K>(
     hips: &mut HipsLoop<A, C, T, K>,
     plan: &BacklashPlan,
@@ -209,21 +288,23 @@ where
     let timeout = hips.settings.move_timeout;
     let mut stops = Vec::new();
     let mut misses = 0;
-    move_arm(
-        &mut hips.arm,
-        &plan.hold_rad,
-        timeout,
-        "to the hold pose".into(),
-    )?;
-    for &j in &plan.joints {
+    let mut scatter = Scatter::default();
+    for test in &plan.tests {
+        let j = test.joint;
+        move_arm(
+            &mut hips.arm,
+            &test.hold_rad,
+            timeout,
+            format!("to the hold pose of joint {j}"),
+        )?;
         for &offset in &plan.offsets_rad {
-            let goal_j = plan.hold_rad[j] + offset;
+            let goal_j = test.hold_rad[j] + offset;
             for approach in [Approach::Up, Approach::Down] {
                 let sign = match approach {
                     Approach::Up => -1.0,
                     Approach::Down => 1.0,
                 };
-                let mut q = plan.hold_rad.clone();
+                let mut q = test.hold_rad.clone();
                 q[j] = goal_j + sign * plan.overshoot_rad;
                 let what = format!(
                     "joint {j} to {:.3}° ({approach:?} approach)",
@@ -239,77 +320,149 @@ where
                 let reading = move_arm(&mut hips.arm, &q, timeout, format!("moving {what}"))?;
                 let encoder_rad = *reading.get(j).ok_or_else(|| HipsError::JointCount {
                     what: "arm reading".into(),
-                    expected: plan.hold_rad.len(),
+                    expected: test.hold_rad.len(),
                     got: reading.len(),
                 })?;
-                // The mean pixel over the captures; a capture missing either image spoils
-                // the stop (a partial mean would mix poses of the tag's noise pattern).
-                let mut sum = [nalgebra::Vector2::zeros(); 2];
-                let mut seen = true;
-                for _ in 0..plan.captures_per_stop {
-                    let obs = hips.observe(reading.clone(), &format!("at {what}"))?;
-                    match obs.pixels {
-                        [Some(l), Some(r)] => {
-                            sum[0] += l;
-                            sum[1] += r;
-                        }
-                        _ => seen = false,
+                // Every capture that saw the fiducial in both images with the same features
+                // (the first seen decides: corners or centre); a stop needs half of them.
+                let mut seen: Vec<Vec<[Vector2<f64>; 2]>> = Vec::new();
+                let mut centres: Vec<[Vector2<f64>; 2]> = Vec::new();
+                for _ in 0..test.captures {
+                    let (obs, det) =
+                        hips.observe_detections(reading.clone(), &format!("at {what}"))?;
+                    let Some(f) = features(&obs.pixels, &det) else {
+                        continue;
+                    };
+                    if seen.first().is_some_and(|s| s.len() != f.len()) {
+                        continue;
                     }
+                    if let [Some(l), Some(r)] = obs.pixels {
+                        centres.push([l, r]);
+                    }
+                    seen.push(f);
                 }
-                let n = plan.captures_per_stop as f64;
-                let pixels = if seen {
-                    [Some(sum[0] / n), Some(sum[1] / n)]
-                } else {
-                    [None, None]
-                };
-                let (measured_rad, measured_sigma_rad) = match pixels {
-                    [Some(l), Some(r)] => {
-                        let t = triangulate(
-                            &models[0],
-                            &models[1],
-                            &l,
-                            &r,
-                            plan.pixel_sigma_px / n.sqrt(),
-                            TriangulationMethod::Optimal,
-                        )?;
-                        let (m, s) = measured_joint_angle(
-                            &hips.kinematics,
-                            &reading,
-                            j,
-                            &t.point,
-                            &t.covariance,
-                        )?;
-                        (Some(m), Some(s))
-                    }
-                    _ => {
-                        misses += 1;
-                        (None, None)
-                    }
-                };
-                let stop = BacklashStop {
+                let mut stop = BacklashStop {
                     joint: j,
                     goal_rad: goal_j,
                     approach,
                     encoder_rad,
-                    measured_rad,
-                    measured_sigma_rad,
+                    measured_rad: None,
+                    measured_sigma_rad: None,
+                    points: Vec::new(),
                 };
+                if seen.is_empty() || 2 * seen.len() < test.captures || centres.is_empty() {
+                    misses += 1;
+                } else {
+                    let n = seen.len() as f64;
+                    let sigma = plan.pixel_sigma_px / n.sqrt();
+                    let mean = scatter.add(&seen);
+                    let centre =
+                        centres
+                            .iter()
+                            .fold([Vector2::zeros(), Vector2::zeros()], |a, c| {
+                                [
+                                    a[0] + c[0] / centres.len() as f64,
+                                    a[1] + c[1] / centres.len() as f64,
+                                ]
+                            });
+                    let axis = hips
+                        .kinematics
+                        .chain()
+                        .map(|chain| {
+                            chain
+                                .pose(&reading)
+                                .map(|p| (p.joint_origin(j), p.joint_axis(chain, j)))
+                        })
+                        .transpose()?;
+                    let centre_velocity = match axis {
+                        Some(_) => None,
+                        None => Some(centre_velocity(&hips.kinematics, &reading, j)?),
+                    };
+                    for f in &mean {
+                        let t = triangulate(
+                            &models[0],
+                            &models[1],
+                            &f[0],
+                            &f[1],
+                            sigma,
+                            TriangulationMethod::Optimal,
+                        )?;
+                        let velocity = match (axis, centre_velocity) {
+                            (Some((o, z)), _) => z.cross(&(t.point - o)),
+                            (None, Some(v)) if mean.len() == 1 => v,
+                            // Corners without a chain: their motion is not known.
+                            _ => continue,
+                        };
+                        stop.points.push(MeasuredPoint {
+                            position_m: t.point,
+                            covariance_m2: t.covariance,
+                            velocity_m_per_rad: velocity,
+                        });
+                    }
+                    let t = triangulate(
+                        &models[0],
+                        &models[1],
+                        &centre[0],
+                        &centre[1],
+                        plan.pixel_sigma_px / (centres.len() as f64).sqrt(),
+                        TriangulationMethod::Optimal,
+                    )?;
+                    let (m, s) = measured_joint_angle(
+                        &hips.kinematics,
+                        &reading,
+                        j,
+                        &t.point,
+                        &t.covariance,
+                    )?;
+                    stop.measured_rad = Some(m);
+                    stop.measured_sigma_rad = Some(s);
+                }
                 on_stop(&stop);
                 stops.push(stop);
             }
         }
         move_arm(
             &mut hips.arm,
-            &plan.hold_rad,
+            &test.hold_rad,
             timeout,
             format!("back to the hold pose after joint {j}"),
         )?;
     }
-    let joints = analyse(&stops)?;
+    let measured_pixel_sigma_px = scatter.sigma_px();
+    if let Some(measured) = measured_pixel_sigma_px {
+        // Covariances go as σ², angle σs as σ; keep a floor so that a perfectly repeatable
+        // simulation does not claim infinite precision.
+        let k = measured.max(0.01) / plan.pixel_sigma_px;
+        for s in &mut stops {
+            for p in &mut s.points {
+                p.covariance_m2 *= k * k;
+            }
+            if let Some(x) = s.measured_sigma_rad.as_mut() {
+                *x *= k;
+            }
+        }
+    }
+    let options = AnalysisOptions {
+        max_sigma_deg: plan.max_sigma_deg,
+        angles_planned: plan.offsets_rad.len(),
+        ..AnalysisOptions::default()
+    };
+    let mut joints = analyse(&stops, &options)?;
+    for jb in &mut joints {
+        if let Some(lever) = plan
+            .tests
+            .iter()
+            .find(|t| t.joint == jb.joint)
+            .and_then(|t| t.tool_lever_m)
+        {
+            *jb = jb.clone().with_tool_lever(lever);
+        }
+    }
     Ok(BacklashRun {
         stops,
         joints,
         misses,
+        measured_pixel_sigma_px,
     })
 }
 

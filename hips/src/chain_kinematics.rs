@@ -45,6 +45,10 @@ impl Kinematics for ChainKinematics {
         self.chain.fiducial_position(q)
     }
 
+    fn chain(&self) -> Option<&Chain> {
+        Some(&self.chain)
+    }
+
     fn inverse(
         &self,
         target_m: &Vector3<f64>,

@@ -285,6 +285,16 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
     /// Capture a pair and look for the fiducial near where the current models put the nominal
     /// FK of `joints`.
     pub fn observe(&mut self, joints: Vec<f64>, what: &str) -> Result<Observation> {
+        Ok(self.observe_detections(joints, what)?.0)
+    }
+
+    /// [`Self::observe`], also returning each camera's whole detection (corners included, for
+    /// a tag), `None` where the fiducial was not seen.
+    pub fn observe_detections(
+        &mut self,
+        joints: Vec<f64>,
+        what: &str,
+    ) -> Result<(Observation, [Option<Detection>; 2])> {
         let frame = self
             .cameras
             .capture()
@@ -292,6 +302,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         let p = self.kinematics.fiducial_position(&joints)?;
         let mut pixels = [None, None];
         let mut misses = [None, None];
+        let mut detections = [None, None];
         for (k, image) in [&frame.left.image, &frame.right.image]
             .into_iter()
             .enumerate()
@@ -300,17 +311,21 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             match self.tracker.find(image, predicted) {
                 Ok(Some(d)) if d.center.iter().all(|x| x.is_finite()) => {
                     pixels[k] = Some(self.centre_of(k, &d));
+                    detections[k] = Some(d);
                 }
                 Ok(Some(_)) => misses[k] = Some("detection centre is not finite".into()),
                 Ok(None) => misses[k] = Some("fiducial not seen".into()),
                 Err(e) => misses[k] = Some(format!("tracker: {e}")),
             }
         }
-        Ok(Observation {
-            joints,
-            pixels,
-            misses,
-        })
+        Ok((
+            Observation {
+                joints,
+                pixels,
+                misses,
+            },
+            detections,
+        ))
     }
 
     /// The pixel of detection `d` in camera `k` by [`LoopSettings::tag_centre`].

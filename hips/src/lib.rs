@@ -9,6 +9,7 @@
 //! Conventions (frames, units, pixels) are in `docs/conventions.md`.
 
 pub mod backlash;
+pub mod backlash_plan;
 pub mod backlash_run;
 pub mod camera;
 pub mod chain_kinematics;

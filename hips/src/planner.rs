@@ -33,6 +33,13 @@ pub trait Kinematics {
     fn lower_limits_rad(&self) -> Option<Vec<f64>> {
         None
     }
+
+    /// The serial chain behind these kinematics, when there is one: joint axes, the flange
+    /// frame and the tool point for code that needs more than the fiducial's position (the
+    /// backlash run's joint axes and tag corners). `None` (the default): positions only.
+    fn chain(&self) -> Option<&crate::kinematics::Chain> {
+        None
+    }
 }
 
 /// Where the approach comes from.
