@@ -24,6 +24,12 @@
 //! is still measured, through the corners' lever of half the tag's side. Model and kinematic
 //! errors are the same at both stops of a pair and drop out of the difference.
 //!
+//! The nominal axis and lever are only as right as the kinematics and the models: a link 5 %
+//! longer than nominal makes every camera angle 5 % short. The joint's own motion is the ruler:
+//! stops of one approach at different test angles differ by a known encoder rotation, so the
+//! cameras' rotation per encoder rotation (the camera scale, by regression through the origin)
+//! is measured, and every camera angle is divided by it.
+//!
 //! Per pair the backlash not seen by the encoder is `b_i = Δθ_cam − (enc_down − enc_up)`. The
 //! joint's estimate is the inverse-variance weighted mean of the `b_i`, with σ the larger of
 //! the propagated σ and the standard error from the pairs' spread. A joint whose σ exceeds the
@@ -142,6 +148,10 @@ pub struct JointBacklash {
     /// Median distance of the fiducial's centre from the joint's axis over the stops (m, the
     /// centre's motion per radian of the joint); NaN when no point was kept.
     pub fiducial_lever_m: f64,
+    /// The cameras' rotation per encoder rotation over the test angles (1 for exact models
+    /// and kinematics), by which every camera angle was divided; NaN with a single test angle
+    /// (then 1 is used).
+    pub camera_scale: f64,
     /// The backlash at the tool point (mm) over the rig's working volume, when the caller
     /// knows the tool's lever ([`JointBacklash::with_tool_lever`]).
     #[serde(default)]
@@ -186,15 +196,16 @@ impl Default for AnalysisOptions {
     }
 }
 
-/// Camera hysteresis of one pair (rad) and its variance (rad²) from the points, `None` when
-/// the two stops do not carry the same points or the points do not move with the joint.
-fn pair_from_points(up: &BacklashStop, down: &BacklashStop) -> Option<(f64, f64)> {
-    if up.points.is_empty() || up.points.len() != down.points.len() {
+/// The joint's rotation from stop `from` to stop `to` as the cameras see it (rad) and its
+/// variance (rad²) from the points, `None` when the two stops do not carry the same points or
+/// the points do not move with the joint.
+fn delta_from_points(from: &BacklashStop, to: &BacklashStop) -> Option<(f64, f64)> {
+    if from.points.is_empty() || from.points.len() != to.points.len() {
         return None;
     }
     let mut info = 0.0;
     let mut num = 0.0;
-    for (a, b) in up.points.iter().zip(&down.points) {
+    for (a, b) in from.points.iter().zip(&to.points) {
         let w = (a.covariance_m2 + b.covariance_m2).try_inverse()?;
         let d = 0.5 * (a.velocity_m_per_rad + b.velocity_m_per_rad);
         let wd = w * d;
@@ -206,14 +217,54 @@ fn pair_from_points(up: &BacklashStop, down: &BacklashStop) -> Option<(f64, f64)
     (info.is_finite() && info > 0.0).then(|| (2.0 * (0.5 * num / info).atan(), 1.0 / info))
 }
 
-/// Camera hysteresis of one pair (rad) and its variance from the centre angles alone.
-fn pair_from_angles(up: &BacklashStop, down: &BacklashStop) -> Option<(f64, f64)> {
-    let (mu, md) = (up.measured_rad?, down.measured_rad?);
-    let var = match (up.measured_sigma_rad, down.measured_sigma_rad) {
+/// The same from the centre angles alone.
+fn delta_from_angles(from: &BacklashStop, to: &BacklashStop) -> Option<(f64, f64)> {
+    let (mu, md) = (from.measured_rad?, to.measured_rad?);
+    let var = match (from.measured_sigma_rad, to.measured_sigma_rad) {
         (Some(a), Some(b)) => a * a + b * b,
         _ => f64::NAN,
     };
     Some((md - mu, var))
+}
+
+fn camera_delta(from: &BacklashStop, to: &BacklashStop) -> Option<(f64, f64)> {
+    delta_from_points(from, to).or_else(|| delta_from_angles(from, to))
+}
+
+/// The cameras' rotation per encoder rotation (1 for exact models and kinematics) and its σ,
+/// from stops of the same approach at different angles: the joint's own motion is the ruler
+/// that removes the scale error a wrong lever (link lengths) or camera model puts on every
+/// camera angle. `None` with fewer than two angles (σ NaN with a single angle pair).
+fn camera_scale(of_joint: &[&BacklashStop]) -> Option<(f64, f64)> {
+    let mut xy = Vec::new();
+    for approach in [Approach::Up, Approach::Down] {
+        let same: Vec<&&BacklashStop> =
+            of_joint.iter().filter(|s| s.approach == approach).collect();
+        for (k, a) in same.iter().enumerate() {
+            for b in &same[k + 1..] {
+                let enc = b.encoder_rad - a.encoder_rad;
+                // Far enough apart that the backlash and the noise are small beside it.
+                if enc.abs() < 1e-2 {
+                    continue;
+                }
+                if let Some((cam, _)) = camera_delta(a, b) {
+                    xy.push((enc, cam));
+                }
+            }
+        }
+    }
+    if xy.is_empty() {
+        return None;
+    }
+    let sxx: f64 = xy.iter().map(|(x, _)| x * x).sum();
+    let s = xy.iter().map(|(x, y)| x * y).sum::<f64>() / sxx;
+    let sigma = if xy.len() > 1 {
+        let rss: f64 = xy.iter().map(|(x, y)| (y - s * x).powi(2)).sum();
+        (rss / (xy.len() as f64 - 1.0) / sxx).sqrt()
+    } else {
+        f64::NAN
+    };
+    (s.is_finite() && s > 0.0).then_some((s, sigma))
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -242,6 +293,8 @@ fn analyse_joint(
     options: &AnalysisOptions,
 ) -> Result<JointBacklash> {
     let of_joint: Vec<&BacklashStop> = stops.iter().filter(|s| s.joint == j).collect();
+    let measured_scale = camera_scale(&of_joint);
+    let (scale, scale_sigma) = measured_scale.unwrap_or((1.0, f64::NAN));
     // (goal deg, b_i rad, var rad², Δθ_cam rad, Δθ_enc rad)
     let mut pairs: Vec<(f64, f64, f64, f64, f64)> = Vec::new();
     let mut used = vec![false; of_joint.len()];
@@ -259,10 +312,10 @@ fn analyse_joint(
         used[ui] = true;
         used[di] = true;
         let down = of_joint[di];
-        let Some((cam, var)) = pair_from_points(up, down).or_else(|| pair_from_angles(up, down))
-        else {
+        let Some((cam, var)) = camera_delta(up, down) else {
             continue;
         };
+        let (cam, var) = (cam / scale, var / (scale * scale));
         let enc = down.encoder_rad - up.encoder_rad;
         for (what, v) in [("camera", cam), ("encoder", enc)] {
             if !v.is_finite() {
@@ -324,6 +377,7 @@ fn analyse_joint(
             pairs: 0,
             per_angle_deg: Vec::new(),
             fiducial_lever_m: lever,
+            camera_scale: f64::NAN,
             at_tool_mm: None,
             at_tool_sigma_mm: None,
         });
@@ -354,8 +408,13 @@ fn analyse_joint(
     } else {
         f64::NAN
     };
-    // f64::max ignores a NaN operand; both NaN stays NaN.
-    let sigma = spread.max(propagated).to_degrees();
+    // f64::max ignores a NaN operand; both NaN stays NaN. The scale's own σ adds b·σ_s/s.
+    let scale_part = if scale_sigma.is_finite() {
+        b * scale_sigma / scale
+    } else {
+        0.0
+    };
+    let sigma = spread.max(propagated).hypot(scale_part).to_degrees();
     let b_deg = b.to_degrees();
     let status = status_of(
         j,
@@ -379,6 +438,7 @@ fn analyse_joint(
         pairs: pairs.len(),
         per_angle_deg: pairs.iter().map(|p| (p.0, p.1.to_degrees())).collect(),
         fiducial_lever_m: lever,
+        camera_scale: measured_scale.map_or(f64::NAN, |m| m.0),
         at_tool_mm: None,
         at_tool_sigma_mm: None,
     })

@@ -30,6 +30,10 @@ use crate::hardware::{Arm, Detection, FiducialTracker, StereoCamera};
 use crate::hips_loop::HipsLoop;
 use crate::planner::Kinematics;
 
+/// The least detection σ (px) a run assumes, whatever scatter it measures: sub-pixel corner
+/// refinement is rarely better.
+pub const MIN_PIXEL_SIGMA_PX: f64 = 0.05;
+
 /// What to measure.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BacklashPlan {
@@ -430,9 +434,9 @@ where
     }
     let measured_pixel_sigma_px = scatter.sigma_px();
     if let Some(measured) = measured_pixel_sigma_px {
-        // Covariances go as σ², angle σs as σ; keep a floor so that a perfectly repeatable
-        // simulation does not claim infinite precision.
-        let k = measured.max(0.01) / plan.pixel_sigma_px;
+        // Covariances go as σ², angle σs as σ; the floor keeps a perfectly repeatable
+        // simulation (or a frozen camera) from claiming more precision than corners have.
+        let k = measured.max(MIN_PIXEL_SIGMA_PX) / plan.pixel_sigma_px;
         for s in &mut stops {
             for p in &mut s.points {
                 p.covariance_m2 *= k * k;

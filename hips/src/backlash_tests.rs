@@ -225,3 +225,27 @@ fn repeated_passes_over_one_angle_make_pairs_of_their_own() {
     assert_eq!(r[0].pairs, 3);
     assert!(r[0].spread_sigma_deg > 0.0);
 }
+
+#[test]
+fn a_wrong_lever_is_measured_by_the_joints_own_motion_and_removed() {
+    // The nominal kinematics put the fiducial 5 % farther from the axis than it is: every
+    // camera angle would come out 5 % short.
+    let centre = Vector3::new(0.3, 0.0, 0.0);
+    let mut stops = pose_stops(1, 0.6, centre, Vector3::y(), 1e-6);
+    for s in &mut stops {
+        for p in &mut s.points {
+            p.velocity_m_per_rad *= 1.05;
+        }
+    }
+    let r = analyse(&stops, &opts(3)).unwrap();
+    assert!(
+        (r[0].camera_scale - 1.0 / 1.05).abs() < 1e-3,
+        "{}",
+        r[0].camera_scale
+    );
+    assert!(
+        (r[0].backlash_deg - 0.6).abs() < 1e-3,
+        "{}",
+        r[0].backlash_deg
+    );
+}

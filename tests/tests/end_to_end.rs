@@ -13,6 +13,8 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use drivers::dynamixel::{ArmConfig, DynamixelArm, JointConfig, Model};
+use hips::backlash::{BacklashStatus, JointBacklash};
+use hips::backlash_plan::{plan_backlash, PlanRequest, TagGeometry};
 use hips::backlash_run::{run_backlash, BacklashPlan};
 use hips::camera::CameraModel;
 use hips::chain_kinematics::ChainKinematics;
@@ -106,113 +108,109 @@ fn setup(preplan: usize) -> StudySetup {
     s
 }
 
-/// The pose the backlash runs hold: the tool at (0.55, 0.0, 0.20) m, the last link pitched
-/// 20° down, about along the cameras' axis, so that the wrist swings the fiducial across the
-/// images rather than along their depth (where triangulation is weakest) and the tag faces
-/// the cameras.
-fn hold_pose(_setup: &StudySetup) -> Vec<f64> {
-    ChainKinematics::new(
-        Chain::paper_arm(),
-        IkOptions::tool_pitch(20f64.to_radians()),
-    )
-    .inverse(&Vector3::new(0.55, 0.0, 0.20), None, &[0.0, -0.3, 1.2, 0.3])
-    .unwrap()
-}
-
-/// A backlash run on a `SimArm` with `backlash_deg` per joint; returns the estimates (deg, σ).
-/// With `calibrate`, the models are the Static fit of a 30-pose preplan; without, the nominal
-/// models (their error is the same in both approach directions and cancels).
-fn backlash_on_sim_arm(
-    backlash_deg: [f64; 4],
-    joints: Vec<usize>,
-    calibrate: bool,
-) -> Vec<(usize, f64, f64)> {
+/// A backlash run on a `SimArm` with `backlash_deg` per joint through the nominal models
+/// (their error is the same in both approach directions and cancels), each joint at the hold
+/// pose the planner picks among the study's preplan poses; returns each joint's estimate.
+fn backlash_on_sim_arm(backlash_deg: [f64; 4], joints: Vec<usize>) -> Vec<JointBacklash> {
     let mut s = setup(30);
     s.arm.backlash_rad = backlash_deg.iter().map(|b| b.to_radians()).collect();
     let clock = SimClock::new();
     let arm = SimArm::new(s.truth_arm.clone(), s.arm.clone(), clock.clone()).unwrap();
     let cams = cameras(&s, arm.truth_handle(), clock);
-    let mut hips = HipsLoop::new(
-        arm,
-        cams,
-        tracker(),
-        kinematics(&s),
-        LoopSettings::default(),
-    )
-    .with_nominal_models(s.nominal_cameras.clone());
-    if calibrate {
-        let preplan = study_preplan(&s, 4000).unwrap();
-        hips.run_preplan(&preplan).unwrap();
-        let fits = hips.static_fit().unwrap();
+    let k = kinematics(&s);
+    let nominal = s.nominal_cameras.clone();
+    let candidates = study_preplan(&s, 4000).unwrap();
+    let request = PlanRequest {
+        joints,
+        offsets_rad: [-4.0f64, 4.0].iter().map(|d| d.to_radians()).collect(),
+        overshoot_rad: 2f64.to_radians(),
+        pixel_sigma_px: 0.2,
+        target_sigma_deg: 0.03,
+        captures: (3, 6),
+        tag: Some(TagGeometry {
+            side_m: TAG_SIZE_M,
+            normal_flange: -Vector3::x(),
+        }),
+    };
+    // Every stop's tag whole in both images: its centre 60 px inside the borders.
+    let in_view = |q: &[f64]| {
+        k.fiducial_position(q).is_ok_and(|p| {
+            nominal.iter().all(|c| {
+                c.project(&p)
+                    .is_ok_and(|px| px.x > 60.0 && px.y > 60.0 && px.x < 580.0 && px.y < 420.0)
+            })
+        })
+    };
+    let tests = plan_backlash(&k, &nominal, &candidates, &candidates, in_view, &request).unwrap();
+    for t in &tests {
         eprintln!(
-            "static fit for the backlash run: {} samples, RMS {:.3} / {:.3} px",
-            fits[0].residuals_px.len(),
-            fits[0].rms_px,
-            fits[1].rms_px
+            "joint {}: hold {:?}, {} captures, predicted σ {:.4}°",
+            t.joint, t.hold_rad, t.captures, t.predicted_sigma_deg
         );
     }
     let plan = BacklashPlan {
-        joints,
-        hold_rad: hold_pose(&s),
-        offsets_rad: [-6.0f64, -2.0, 2.0, 6.0]
-            .iter()
-            .map(|d| d.to_radians())
-            .collect(),
-        overshoot_rad: 2f64.to_radians(),
-        // The AprilTag centre's noise on these renders (about what the spread over the
-        // angles shows); the fit RMS would be the models' error, not the detector's.
-        pixel_sigma_px: 0.1,
-        captures_per_stop: 3,
+        tests,
+        offsets_rad: request.offsets_rad.clone(),
+        overshoot_rad: request.overshoot_rad,
+        pixel_sigma_px: request.pixel_sigma_px,
+        max_sigma_deg: 0.1,
     };
+    let mut hips = HipsLoop::new(arm, cams, tracker(), k, LoopSettings::default())
+        .with_nominal_models(nominal.clone());
     let run = run_backlash(&mut hips, &plan, |_| {}).unwrap();
     assert_eq!(run.misses, 0, "the tag was missed at some stops");
+    eprintln!("detections' scatter: {:?} px", run.measured_pixel_sigma_px);
+    for j in &run.joints {
+        eprintln!(
+            "joint {}: {:?} backlash {:.4}° ± {:.4}° (spread {:.4}°, propagated {:.4}°), \
+             camera hysteresis {:.4}°, encoder {:.4}°, truth {:.3}°",
+            j.joint,
+            j.status,
+            j.backlash_deg,
+            j.backlash_sigma_deg,
+            j.spread_sigma_deg,
+            j.propagated_sigma_deg,
+            j.camera_hysteresis_deg,
+            j.encoder_hysteresis_deg,
+            backlash_deg[j.joint]
+        );
+    }
     run.joints
-        .iter()
-        .map(|j| {
-            eprintln!(
-                "joint {}: backlash {:.4}° ± {:.4}° (spread {:.4}°, propagated {:.4}°), \
-                 camera hysteresis {:.4}°, encoder {:.4}°, truth {:.3}°",
-                j.joint,
-                j.backlash_deg,
-                j.backlash_sigma_deg,
-                j.spread_sigma_deg,
-                j.propagated_sigma_deg,
-                j.camera_hysteresis_deg,
-                j.encoder_hysteresis_deg,
-                backlash_deg[j.joint]
-            );
-            (j.joint, j.backlash_deg, j.backlash_sigma_deg)
-        })
-        .collect()
 }
 
 #[test]
-fn backlash_run_recovers_the_simulated_backlash_per_joint() {
-    let truth = [0.25, 0.5, 0.3, 0.4];
-    let r = backlash_on_sim_arm(truth, vec![0, 1, 2, 3], true);
+fn backlash_run_recovers_the_simulated_backlash_of_every_joint() {
+    // Between 0.1° and 1° per joint, the wrist included.
+    let truth = [0.1, 0.5, 1.0, 0.3];
+    let r = backlash_on_sim_arm(truth, vec![0, 1, 2, 3]);
     assert_eq!(r.len(), 4);
-    for (j, b, s) in r {
-        let err = (b - truth[j]).abs();
-        assert!(s.is_finite() && s > 0.0, "joint {j}: σ {s}");
-        // The wrist moves the fiducial on a 0.105 m lever, partly along the cameras' depth:
-        // its estimate is several times noisier than the others'.
-        let bound = if j == 3 { 0.1 } else { 0.05 };
+    for j in r {
+        let t = truth[j.joint];
+        let (b, s) = (j.backlash_deg, j.backlash_sigma_deg);
+        let err = (b - t).abs();
+        assert_eq!(j.status, BacklashStatus::Measured, "joint {}", j.joint);
         assert!(
-            err <= 3.0 * s && err < bound,
-            "joint {j}: {b:.4}° ± {s:.4}° vs truth {}°",
-            truth[j]
+            s.is_finite() && s > 0.0 && s <= 0.1,
+            "joint {}: σ {s}",
+            j.joint
+        );
+        assert!(
+            err <= 3.0 * s && err <= (0.15 * t).max(0.05),
+            "joint {}: {b:.4}° ± {s:.4}° vs truth {t}°",
+            j.joint
         );
     }
 }
 
 #[test]
 fn backlash_run_finds_none_on_a_tight_arm() {
-    let r = backlash_on_sim_arm([0.0; 4], vec![0, 3], false);
-    for (j, b, s) in r {
-        let bound = if j == 3 { 0.1 } else { 0.05 };
+    let r = backlash_on_sim_arm([0.0; 4], vec![0, 3]);
+    for j in r {
+        let (b, s) = (j.backlash_deg, j.backlash_sigma_deg);
         assert!(
-            b.abs() <= 3.0 * s && b.abs() < bound,
-            "joint {j}: {b:.4}° ± {s:.4}°"
+            b.abs() <= 3.0 * s && b.abs() < 0.05,
+            "joint {}: {b:.4}° ± {s:.4}°",
+            j.joint
         );
     }
 }

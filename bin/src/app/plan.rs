@@ -114,48 +114,63 @@ pub fn make_plan(
     if size.0 == 0 || image_size(&nominal[1]).0 == 0 {
         bail!("the nominal camera models do not give their image size (add it to the model files)");
     }
-    let facing = settings
-        .facing
-        .map(|(n, a)| (Vector3::new(n[0], n[1], n[2]).normalize(), a.cos()));
     let poses = generate_preplan(&options, size, |q| {
-        let p = chain.fiducial_position(q).ok()?;
-        if !safety.contains(&chain.tool_position(q).ok()?) {
-            return None;
-        }
-        if let Some((normal, min_cos)) = facing {
-            let face = chain.world_from_flange(q).ok()?.rotation * normal;
-            if nominal
-                .iter()
-                .any(|c| face.dot(&(c.c - p).normalize()) < min_cos)
-            {
-                return None;
-            }
-        }
-        if settings.fiducial_radius_m > 0.0 {
-            for axis in 0..3 {
-                for sign in [-1.0, 1.0] {
-                    let mut e = p;
-                    e[axis] += sign * settings.fiducial_radius_m;
-                    for c in nominal {
-                        let q = c.project(&e).ok()?;
-                        if !inside(&q, image_size(c), 0.0) {
-                            return None;
-                        }
-                    }
-                }
-            }
-        }
-        let l = nominal[0].project(&p).ok()?;
-        let r = nominal[1].project(&p).ok()?;
-        (inside(&l, image_size(&nominal[0]), settings.image_margin_px)
-            && inside(&r, image_size(&nominal[1]), settings.image_margin_px))
-        .then_some([l, r])
+        pose_in_view(kinematics, nominal, safety, settings, q)
     })
     .context("choosing the preplan poses")?;
     Ok(poses
         .into_iter()
         .map(|p| (p.q_rad, p.predicted_px))
         .collect())
+}
+
+/// The rig's visibility rule for one pose `q` (rad): the tool inside the safety box, a flat
+/// tag facing both cameras, the whole fiducial inside both images and its centre
+/// `settings.image_margin_px` inside the borders. Returns the predicted centre pixels, left
+/// and right, or `None` when the pose fails the rule.
+pub fn pose_in_view(
+    kinematics: &ChainKinematics,
+    nominal: &[CameraModel; 2],
+    safety: &SafetyLimits,
+    settings: &PlanSettings,
+    q: &[f64],
+) -> Option<[Vector2<f64>; 2]> {
+    let chain = &kinematics.chain;
+    let facing = settings
+        .facing
+        .map(|(n, a)| (Vector3::new(n[0], n[1], n[2]).normalize(), a.cos()));
+    let p = chain.fiducial_position(q).ok()?;
+    if !safety.contains(&chain.tool_position(q).ok()?) {
+        return None;
+    }
+    if let Some((normal, min_cos)) = facing {
+        let face = chain.world_from_flange(q).ok()?.rotation * normal;
+        if nominal
+            .iter()
+            .any(|c| face.dot(&(c.c - p).normalize()) < min_cos)
+        {
+            return None;
+        }
+    }
+    if settings.fiducial_radius_m > 0.0 {
+        for axis in 0..3 {
+            for sign in [-1.0, 1.0] {
+                let mut e = p;
+                e[axis] += sign * settings.fiducial_radius_m;
+                for c in nominal {
+                    let q = c.project(&e).ok()?;
+                    if !inside(&q, image_size(c), 0.0) {
+                        return None;
+                    }
+                }
+            }
+        }
+    }
+    let l = nominal[0].project(&p).ok()?;
+    let r = nominal[1].project(&p).ok()?;
+    (inside(&l, image_size(&nominal[0]), settings.image_margin_px)
+        && inside(&r, image_size(&nominal[1]), settings.image_margin_px))
+    .then_some([l, r])
 }
 
 /// The plan settings of a rig: `poses` poses from `candidates` Halton candidates, 20 px inside

@@ -1,23 +1,28 @@
 //! `hips backlash`: the backlash characterisation run ([`hips::backlash_run`]) on a rig — each
-//! joint brought to a set of angles from both directions while the others hold, the fiducial
-//! measured with the cameras through the HIPS models, the encoders read — reported per joint
-//! in degrees with its uncertainty, with a hysteresis plot.
+//! joint at its own hold pose, chosen where its motion shows most in both cameras
+//! ([`hips::backlash_plan`]), brought to a set of angles from both directions while the others
+//! hold, the fiducial's corners triangulated through the HIPS models, the encoders read —
+//! reported per joint in degrees and in mm at the tool with its uncertainty, or as not
+//! observable with the reason, with a hysteresis plot.
 
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Args as ClapArgs;
-use hips::backlash::{Approach, BacklashStop};
+use hips::backlash::{Approach, BacklashStatus, BacklashStop, JointBacklash};
+use hips::backlash_plan::{expected_duration_s, plan_backlash, PlanRequest, TagGeometry};
 use hips::backlash_run::{run_backlash, BacklashPlan, BacklashRun};
 use hips::hardware::Arm;
 use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::Vector3;
 use serde_json::json;
 
-use crate::app::hardware::{open_rig, OpenOptions};
+use crate::app::hardware::{open_rig, OpenOptions, RigCameras};
 use crate::app::mock_rig::rig_or_default;
 use crate::app::motion::{confirm_motion, load_models};
+use crate::app::plan::{make_plan, plan_settings, pose_in_view};
 use crate::plot::{draw_legend, plot_err, write_png, PALETTE};
-use crate::rig::LoadedRig;
+use crate::rig::{ArmDriver, FiducialKind, LoadedRig};
 
 /// Measure each joint's backlash with the cameras.
 #[derive(Debug, ClapArgs)]
@@ -44,12 +49,30 @@ pub struct Args {
     /// backlash.
     #[arg(long, default_value_t = 2.0)]
     pub overshoot_deg: f64,
-    /// The pose the other joints hold (deg, one per joint; default: where the arm is).
+    /// One pose every joint's test holds (deg, one per joint). Default: for each joint, the
+    /// pose of the rig's preplan where that joint's motion shows most in both cameras.
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     pub hold_deg: Option<Vec<f64>>,
-    /// Captures averaged at each stop.
+    /// Captures averaged at each stop; default: as many as the target σ asks for, between
+    /// `--min-captures` and `--max-captures`.
+    #[arg(long)]
+    pub captures: Option<usize>,
+    /// Fewest captures per stop (≥ 2 lets the run measure the detections' own scatter).
     #[arg(long, default_value_t = 3)]
-    pub captures: usize,
+    pub min_captures: usize,
+    /// Most captures per stop.
+    #[arg(long, default_value_t = 20)]
+    pub max_captures: usize,
+    /// The σ of each joint's backlash to plan for (deg).
+    #[arg(long, default_value_t = 0.02)]
+    pub target_sigma_deg: f64,
+    /// A joint whose σ comes out above this (deg) is reported as not observable.
+    #[arg(long, default_value_t = 0.1)]
+    pub max_sigma_deg: f64,
+    /// σ of one detection (px) for the plan's prediction; default: the rig's
+    /// `[hips] pixel_sigma_px`. The result uses the scatter the run measures.
+    #[arg(long)]
+    pub pixel_sigma_px: Option<f64>,
     /// Write the hysteresis plot (PNG).
     #[arg(long)]
     pub plot: Option<PathBuf>,
@@ -61,106 +84,248 @@ pub struct Args {
     pub yes: bool,
 }
 
+/// The backlash a servo's data sheet gives (deg), where known: ROBOTIS X-series 0.25°,
+/// Feetech STS3215 ≤ 0.5°.
+pub fn servo_backlash_spec_deg(model: &str) -> Option<f64> {
+    match model.to_ascii_lowercase().as_str() {
+        "xm430-w350" | "xm540-w270" | "xh430-w350" | "xl430-w250" => Some(0.25),
+        "sts3215" => Some(0.5),
+        _ => None,
+    }
+}
+
+/// What the encoder's share of the hysteresis says about where the play sits.
+fn encoder_meaning(j: &JointBacklash) -> &'static str {
+    let sigma = j.backlash_sigma_deg.max(0.005);
+    if j.encoder_hysteresis_deg.abs() <= 3.0 * sigma {
+        "the encoder does not see it: the play sits after the encoder (a motor-side encoder, \
+         or play in the horn and brackets), so the joint readings miss it"
+    } else if j.backlash_deg.abs() <= 3.0 * sigma {
+        "the encoder sees all of it: an output-side encoder inside the loop, the readings \
+         already carry it"
+    } else {
+        "the encoder sees part of it: the rest sits after the encoder"
+    }
+}
+
 /// Run the command.
 pub fn run(args: Args) -> Result<()> {
     let loaded: LoadedRig = rig_or_default(args.rig.as_deref())?;
+    let rig = loaded.rig.clone();
     let hw = open_rig(&loaded, &OpenOptions::default())?;
     let real = hw.is_real_arm();
     let description = hw.description.clone();
-    let pixel_sigma_px = loaded.rig.hips.pixel_sigma_px;
-    let (mut hips, _truth) = hw.into_loop();
-    let models_note = match &args.models {
-        Some(dir) => {
-            let models = load_models(dir)?;
-            hips = hips.with_nominal_models(models);
-            format!("models from {}", dir.display())
-        }
-        None => "the rig's nominal models".to_string(),
-    };
-    let dof = hips.arm.joint_count();
-    let hold_rad = match &args.hold_deg {
-        Some(h) => h.iter().map(|d| d.to_radians()).collect(),
-        None => hips
-            .arm
-            .read_joints()
-            .context("reading the joints for the hold pose")?,
-    };
-    let joints = args.joints.clone().unwrap_or_else(|| (0..dof).collect());
-    let plan = BacklashPlan {
-        joints,
-        hold_rad,
-        offsets_rad: args.angles_deg.iter().map(|d| d.to_radians()).collect(),
-        overshoot_rad: args.overshoot_deg.to_radians(),
-        pixel_sigma_px: if pixel_sigma_px > 0.0 {
-            pixel_sigma_px
+    let pixel_sigma_px = args
+        .pixel_sigma_px
+        .unwrap_or(if rig.hips.pixel_sigma_px > 0.0 {
+            rig.hips.pixel_sigma_px
         } else {
             0.1
-        },
-        captures_per_stop: args.captures,
+        });
+    let rendered_tag = matches!(hw.cameras, RigCameras::Mock(_) | RigCameras::Oracle(_));
+    let settings = plan_settings(rendered_tag, 40, 8000, rig.fiducial.size_mm / 1000.0);
+    let working: Vec<Vec<f64>> =
+        make_plan(&hw.kinematics, &hw.nominal_models, &hw.safety, &settings)
+            .context("choosing the candidate hold poses (the rig's preplan)")?
+            .into_iter()
+            .map(|p| p.0)
+            .collect();
+    let models = match &args.models {
+        Some(dir) => load_models(dir)?,
+        None => hw.nominal_models.clone(),
     };
+    let models_note = match &args.models {
+        Some(dir) => format!("models from {}", dir.display()),
+        None => "the rig's nominal models".to_string(),
+    };
+    let dof = hw.kinematics.chain.dof();
+    let candidates = match &args.hold_deg {
+        Some(h) => vec![h.iter().map(|d| d.to_radians()).collect::<Vec<f64>>()],
+        None => working.clone(),
+    };
+    let tag = match (rig.fiducial.kind, settings.facing) {
+        (FiducialKind::Apriltag, Some((n, _))) => Some(TagGeometry {
+            side_m: rig.fiducial.size_mm / 1000.0,
+            normal_flange: Vector3::new(n[0], n[1], n[2]),
+        }),
+        _ => None,
+    };
+    let (min_captures, max_captures) = match args.captures {
+        Some(n) => (n, n),
+        None => (args.min_captures, args.max_captures),
+    };
+    let request = PlanRequest {
+        joints: args.joints.clone().unwrap_or_else(|| (0..dof).collect()),
+        offsets_rad: args.angles_deg.iter().map(|d| d.to_radians()).collect(),
+        overshoot_rad: args.overshoot_deg.to_radians(),
+        pixel_sigma_px,
+        target_sigma_deg: args.target_sigma_deg,
+        captures: (min_captures, max_captures),
+        tag,
+    };
+    let in_view = |q: &[f64]| {
+        hw.kinematics.chain.check_limits(q).is_ok()
+            && pose_in_view(&hw.kinematics, &models, &hw.safety, &settings, q).is_some()
+    };
+    let tests = plan_backlash(
+        &hw.kinematics,
+        &models,
+        &candidates,
+        &working,
+        in_view,
+        &request,
+    )
+    .context("planning the backlash run")?;
+    let plan = BacklashPlan {
+        tests,
+        offsets_rad: request.offsets_rad.clone(),
+        overshoot_rad: request.overshoot_rad,
+        pixel_sigma_px,
+        max_sigma_deg: args.max_sigma_deg,
+    };
+    let speed_rad_s = rig.arm.profile_velocity_deg_s.max(1.0).to_radians();
+    let capture_s = if real {
+        1.0 / f64::from(rig.cameras.fps.max(1))
+    } else {
+        0.1
+    };
+    let (moves, captures, seconds) = expected_duration_s(
+        &plan.tests,
+        &plan.offsets_rad,
+        plan.overshoot_rad,
+        speed_rad_s,
+        0.3,
+        capture_s,
+    );
+    println!(
+        "hips backlash on '{}' ({description}), through {models_note}",
+        rig.name
+    );
+    println!(
+        "  plan: {} stops, {moves} moves, {captures} captures; about {:.0} s on the arm at \
+         {:.0}°/s (prediction at {pixel_sigma_px} px per detection)",
+        plan.tests.len() * plan.offsets_rad.len() * 2,
+        seconds,
+        speed_rad_s.to_degrees()
+    );
+    for t in &plan.tests {
+        println!(
+            "  joint {}: hold {:?} deg, {} captures per stop, predicted σ {:.3}°{}",
+            t.joint,
+            t.hold_rad
+                .iter()
+                .map(|r| (r.to_degrees() * 10.0).round() / 10.0)
+                .collect::<Vec<_>>(),
+            t.captures,
+            t.predicted_sigma_deg,
+            if t.predicted_sigma_deg > args.max_sigma_deg {
+                " — above the limit: expect 'not observable'"
+            } else {
+                ""
+            }
+        );
+    }
     if real {
         let largest =
             args.angles_deg.iter().map(|a| a.abs()).fold(0.0, f64::max) + args.overshoot_deg;
         confirm_motion(
             &format!(
-                "backlash run: joints {:?}, each up to {largest:.1}° either side of the hold pose \
-                 {:?} deg",
-                plan.joints,
-                plan.hold_rad
-                    .iter()
-                    .map(|r| (r.to_degrees() * 10.0).round() / 10.0)
-                    .collect::<Vec<_>>()
+                "backlash run: joints {:?}, each from its hold pose above and up to {largest:.1}° \
+                 either side of it, about {seconds:.0} s",
+                plan.tests.iter().map(|t| t.joint).collect::<Vec<_>>()
             ),
             args.yes,
         )?;
     }
-    let total = plan.joints.len() * plan.offsets_rad.len() * 2;
-    let progress = ProgressBar::new(total as u64);
+    let (mut hips, _truth) = hw.into_loop();
+    hips = hips.with_nominal_models(models);
+    let progress = ProgressBar::new((plan.tests.len() * plan.offsets_rad.len() * 2) as u64);
     if let Ok(style) = ProgressStyle::with_template("backlash [{bar:30}] {pos}/{len} stops") {
         progress.set_style(style.progress_chars("=> "));
     }
     let result = run_backlash(&mut hips, &plan, |_| progress.inc(1));
     progress.finish_and_clear();
     let run = result.context("backlash run")?;
+    let position = hips.arm.read_joints().ok();
 
     println!(
-        "hips backlash on '{}' ({description}), through {models_note}",
-        loaded.rig.name
-    );
-    println!(
-        "  {} stops ({} without the fiducial in both images), overshoot {:.2}°",
+        "  {} stops ({} without the fiducial in both images), overshoot {:.2}°; detections \
+         scatter {}",
         run.stops.len(),
         run.misses,
-        args.overshoot_deg
+        args.overshoot_deg,
+        run.measured_pixel_sigma_px.map_or(
+            "not measured (one capture per stop)".to_string(),
+            |s| format!("{s:.3} px")
+        )
     );
     for j in &run.joints {
+        let spec = match rig.arm.driver {
+            ArmDriver::Mock => None,
+            _ => rig
+                .arm
+                .joints
+                .get(j.joint)
+                .and_then(|s| servo_backlash_spec_deg(&s.model).map(|d| (s.model.clone(), d))),
+        };
+        let spec_text = spec.map_or(String::new(), |(m, d)| format!("; {m} specification {d}°"));
+        match &j.status {
+            BacklashStatus::Measured => {
+                let tool = match (j.at_tool_mm, j.at_tool_sigma_mm) {
+                    (Some(mm), Some(s)) => format!(", {mm:.2} ± {s:.2} mm at the tool"),
+                    _ => String::new(),
+                };
+                println!(
+                    "  joint {}: backlash {:.3}° ± {:.3}°{tool} (cameras {:.3}°, encoder {:.3}°; \
+                     {} angles{spec_text})",
+                    j.joint,
+                    j.backlash_deg,
+                    j.backlash_sigma_deg,
+                    j.camera_hysteresis_deg,
+                    j.encoder_hysteresis_deg,
+                    j.pairs
+                );
+                println!("           {}", encoder_meaning(j));
+            }
+            BacklashStatus::NotObservable { detail, .. } => {
+                println!(
+                    "  joint {}: not observable with this set-up — {detail}",
+                    j.joint
+                );
+            }
+            BacklashStatus::Negative { detail } => {
+                println!("  joint {}: finding, not a value — {detail}", j.joint);
+            }
+        }
+    }
+    if let Some(q) = &position {
         println!(
-            "  joint {}: backlash {:.3}° ± {:.3}° (cameras {:.3}°, encoder {:.3}°; {} angles)",
-            j.joint,
-            j.backlash_deg,
-            j.backlash_sigma_deg,
-            j.camera_hysteresis_deg,
-            j.encoder_hysteresis_deg,
-            j.pairs
+            "  the arm is at {:?} deg",
+            q.iter()
+                .map(|r| (r.to_degrees() * 10.0).round() / 10.0)
+                .collect::<Vec<_>>()
         );
     }
     if let Some(p) = &args.plot {
-        hysteresis_plot(p, &run, &loaded.rig.name)?;
+        hysteresis_plot(p, &run, &rig.name)?;
         println!("  wrote {}", p.display());
     }
     if let Some(p) = &args.json {
         let doc = json!({
-            "rig": loaded.rig.name,
+            "rig": rig.name,
             "models": models_note,
             "plan": {
-                "joints": plan.joints,
-                "hold_deg": plan.hold_rad.iter().map(|r| r.to_degrees()).collect::<Vec<_>>(),
+                "tests": plan.tests,
                 "angles_deg": args.angles_deg,
                 "overshoot_deg": args.overshoot_deg,
+                "moves": moves,
+                "captures": captures,
+                "expected_duration_s": seconds,
             },
             "joints": run.joints,
             "stops": run.stops,
             "misses": run.misses,
+            "measured_pixel_sigma_px": run.measured_pixel_sigma_px,
         });
         std::fs::write(p, serde_json::to_string_pretty(&doc)?)
             .with_context(|| format!("writing {}", p.display()))?;
