@@ -456,7 +456,7 @@ fn status_of(
     options: &AnalysisOptions,
 ) -> BacklashStatus {
     let seen_fraction = pairs as f64 / planned as f64;
-    let noisy = !(sigma_deg <= options.max_sigma_deg);
+    let noisy = sigma_deg.is_nan() || sigma_deg > options.max_sigma_deg;
     if seen_fraction < options.min_pair_fraction {
         return BacklashStatus::NotObservable {
             reason: Unobservable::View,
