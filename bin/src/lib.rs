@@ -2,3 +2,4 @@
 //! testing (and fuzzing) on their own. The command itself is `main.rs`.
 
 pub mod rig;
+pub mod record;

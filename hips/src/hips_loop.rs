@@ -151,6 +151,9 @@ pub struct StepLog {
     pub target: TargetEstimate,
     /// How far the target estimate moved in this step (m).
     pub target_change_m: f64,
+    /// Predicted uncertainty of this step's target estimate from the step's refits (as
+    /// [`ApproachReport::predicted`]); `None` before both cameras have been refitted.
+    pub predicted: Option<TargetUncertainty>,
 }
 
 /// The outcome of an approach.
@@ -509,7 +512,12 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
                 (Some(a), Some(b)) => Some(a.max(b)),
                 _ => None,
             };
+            let predicted = match (est[0].last_fit(), est[1].last_fit()) {
+                (Some(a), Some(b)) => predict_target_uncertainty(&estimate.point, [a, b], 0.0).ok(),
+                _ => None,
+            };
             steps.push(StepLog {
+                predicted,
                 step: j,
                 goal_m: goal,
                 joints: current.clone(),

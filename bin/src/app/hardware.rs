@@ -48,6 +48,8 @@ use vision::VisionError;
 use super::mock_hardware::{lock_queue, mock_parts, mock_scene, OracleQueue};
 pub use super::mock_hardware::{MockTruth, OracleCameras};
 use super::rig_settings::{loop_settings, nominal_kinematics, nominal_models};
+use hips_bin::record::Recorder;
+
 use crate::rig::{ArmDriver, CameraDriver, FiducialKind, LoadedRig, Rig};
 
 /// An error of one of the erased drivers.
@@ -91,6 +93,8 @@ pub struct RigArm {
     /// Every goal is checked against these (the nominal chain's joint limits and the rig's
     /// `[safety]` workspace box for the nominal fiducial position) before it is sent.
     pub guard: Option<(ChainKinematics, hips::safety::SafetyLimits)>,
+    /// `--record`: every joint reading also goes to the recording.
+    pub recorder: Option<Recorder>,
 }
 
 impl Arm for RigArm {
@@ -104,10 +108,14 @@ impl Arm for RigArm {
     }
 
     fn read_joints(&mut self) -> Result<Vec<f64>, HardwareError> {
-        Ok(match &mut self.driver {
+        let q = match &mut self.driver {
             RigArmDriver::Mock(a) => a.read_joints()?,
             RigArmDriver::Dynamixel(a) => a.read_joints()?,
-        })
+        };
+        if let Some(r) = &self.recorder {
+            r.joints(&q);
+        }
+        Ok(q)
     }
 
     fn move_to(&mut self, goal_rad: &[f64], timeout: Duration) -> Result<Vec<f64>, HardwareError> {
@@ -122,10 +130,14 @@ impl Arm for RigArm {
             .fold(0.0, f64::max);
         let expected = travel / self.speed_rad_s.max(1e-3);
         let timeout = timeout + Duration::from_secs_f64(expected.min(3600.0));
-        Ok(match &mut self.driver {
+        let q = match &mut self.driver {
             RigArmDriver::Mock(a) => a.move_to(goal_rad, timeout)?,
             RigArmDriver::Dynamixel(a) => a.move_to(goal_rad, timeout)?,
-        })
+        };
+        if let Some(r) = &self.recorder {
+            r.joints(&q);
+        }
+        Ok(q)
     }
 
     fn stop(&mut self) -> Result<(), HardwareError> {
@@ -147,6 +159,8 @@ pub enum RigCameras {
     V4l2(Box<V4l2StereoCamera>),
     /// A recorded folder of pairs.
     Replay(Box<ReplayCamera>),
+    /// Any of the above, each pair also going to the recording (`--record`).
+    Recorded(Box<RigCameras>, Recorder),
 }
 
 impl StereoCamera for RigCameras {
@@ -158,6 +172,11 @@ impl StereoCamera for RigCameras {
             RigCameras::Oracle(c) => c.capture()?,
             RigCameras::V4l2(c) => c.capture()?,
             RigCameras::Replay(c) => c.capture()?,
+            RigCameras::Recorded(c, r) => {
+                let pair = c.capture()?;
+                r.frames(&pair);
+                pair
+            }
         })
     }
 }
@@ -170,6 +189,8 @@ pub enum RigTracker {
     Blob(Box<BlobTracker>),
     /// The oracle's measurements, in capture order (left, then right).
     Oracle(OracleQueue),
+    /// Any of the above, each answer also going to the recording (`--record`).
+    Recorded(Box<RigTracker>, Recorder),
 }
 
 impl FiducialTracker for RigTracker {
@@ -193,6 +214,11 @@ impl FiducialTracker for RigTracker {
                     corners: None,
                     margin: f64::INFINITY,
                 })
+            }
+            RigTracker::Recorded(t, r) => {
+                let found = t.find(image, predicted_px)?;
+                r.detection(found.as_ref());
+                found
             }
         })
     }
@@ -436,6 +462,7 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
         driver,
         speed_rad_s: arm_speed_rad_s(rig),
         guard: Some((kinematics.clone(), guard)),
+        recorder: None,
     };
 
     let (cameras, tracker) = match rig.cameras.driver {
@@ -513,6 +540,7 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
             RigTracker::AprilTag(_) => "apriltag",
             RigTracker::Blob(_) => "blob",
             RigTracker::Oracle(_) => "oracle",
+            RigTracker::Recorded(..) => "recorded",
         }
     );
     Ok(RigHardware {

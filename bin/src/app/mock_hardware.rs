@@ -91,6 +91,13 @@ impl MockTruth {
         Ok(self.arm.fk(&q)? + self.arm.flange_rotation(&q)? * self.fiducial_offset_m)
     }
 
+    /// The truth flange pose now (`world_from_flange`, m).
+    pub fn world_from_flange(&self) -> Result<nalgebra::Isometry3<f64>, MockError> {
+        let q = self.handle.link_angles();
+        let r = nalgebra::UnitQuaternion::from_rotation_matrix(&self.arm.flange_rotation(&q)?);
+        Ok(nalgebra::Isometry3::from_parts(self.arm.fk(&q)?.into(), r))
+    }
+
     /// Where the tool point (the flange origin) truly is now (m, world).
     pub fn tool_position(&self) -> Result<Vector3<f64>, MockError> {
         self.arm.fk(&self.handle.link_angles())

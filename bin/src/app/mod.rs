@@ -6,5 +6,6 @@ pub mod mock_hardware;
 pub mod mock_rig;
 pub mod motion;
 pub mod plan;
+pub mod recording;
 pub mod rig_settings;
 pub mod session;

@@ -17,6 +17,8 @@ use hips::target::{triangulate_pixel, Target};
 use indicatif::ProgressBar;
 use nalgebra::{Vector2, Vector3};
 
+use hips_bin::record::Recorder;
+
 use super::fit_report::SIDES;
 use super::hardware::{MockTruth, RigLoop};
 
@@ -167,7 +169,8 @@ fn place(
 /// The demo on a mock rig: flight standard placement, preplan (`poses`) + Static fit and
 /// placement, then the On-Line approach to `target` (m, world) whose cue pixels `cue` are what
 /// a person clicking it in both images would give. Every preplan and transition observation
-/// goes to `observer` as it is made.
+/// goes to `observer` as it is made; with `recorder`, the fitted models and the approach's
+/// steps go to the recording.
 pub fn run_demo(
     l: &mut RigLoop,
     truth: &MockTruth,
@@ -175,6 +178,7 @@ pub fn run_demo(
     target: &Vector3<f64>,
     cue: &[Vector2<f64>; 2],
     observer: Observer,
+    recorder: Option<&Recorder>,
 ) -> Result<SessionResult> {
     let nominal = l
         .models()
@@ -184,10 +188,17 @@ pub fn run_demo(
         place(l, truth, &nominal, cue, target).context("flight standard placement")?;
 
     let sq_errors = Arc::new(Mutex::new([Vec::new(), Vec::new()]));
+    let observer = match recorder {
+        Some(r) => r.observer(observer),
+        None => observer,
+    };
     l.set_observer(scoring_observer(truth.clone(), sq_errors.clone(), observer));
     let preplan = l.run_preplan(poses).context("the preplan")?;
     let fits = l.static_fit().context("the Static fit")?;
     let static_models = [fits[0].model.clone(), fits[1].model.clone()];
+    if let Some(r) = recorder {
+        r.camera_models(&static_models);
+    }
     let static_error_mm =
         place(l, truth, &static_models, cue, target).context("Static HIPS placement")?;
 
@@ -195,6 +206,10 @@ pub fn run_demo(
         .approach(&Target::Image(*cue))
         .context("the On-Line approach")?;
     l.clear_observer();
+    if let (Some(r), Some(models)) = (recorder, l.models()) {
+        r.approach(&report.steps);
+        r.camera_models(models);
+    }
     let final_error_mm = (truth.tool_position()? - target).norm() * 1000.0;
     let online_models = l
         .models()

@@ -15,6 +15,7 @@ use serde_json::json;
 
 use crate::app::hardware::{open_rig, OpenOptions};
 use crate::app::mock_rig::rig_or_default;
+use crate::app::recording;
 use crate::app::motion::{confirm_motion, load_models};
 use crate::plot::{draw_legend, plot_err, write_png, PALETTE};
 use crate::rig::LoadedRig;
@@ -59,6 +60,9 @@ pub struct Args {
     /// Do not ask before moving a real arm.
     #[arg(long)]
     pub yes: bool,
+    /// Also record the run as MCAP with ROS 2 messages (see docs/ros.md).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 /// Run the command.
@@ -68,10 +72,14 @@ pub fn run(args: Args) -> Result<()> {
     let real = hw.is_real_arm();
     let description = hw.description.clone();
     let pixel_sigma_px = loaded.rig.hips.pixel_sigma_px;
+    let (hw, recorder) = recording::attach_if(hw, args.record.as_deref())?;
     let (mut hips, _truth) = hw.into_loop();
     let models_note = match &args.models {
         Some(dir) => {
             let models = load_models(dir)?;
+            if let Some(r) = &recorder {
+                r.camera_models(&models);
+            }
             hips = hips.with_nominal_models(models);
             format!("models from {}", dir.display())
         }
@@ -122,6 +130,7 @@ pub fn run(args: Args) -> Result<()> {
     let result = run_backlash(&mut hips, &plan, |_| progress.inc(1));
     progress.finish_and_clear();
     let run = result.context("backlash run")?;
+    recording::finish(recorder)?;
 
     println!(
         "hips backlash on '{}' ({description}), through {models_note}",

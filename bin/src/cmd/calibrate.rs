@@ -29,6 +29,7 @@ use crate::app::fit_report::{image_size, write_fit_report, COVERAGE_GRID, SIDES}
 use crate::app::hardware::{open_rig, OpenOptions, RigCameras, RigHardware};
 use crate::app::mock_rig::default_mock_rig;
 use crate::app::plan::{make_plan, plan_settings, Plan, PLAN_FILE};
+use crate::app::recording;
 use crate::app::session::{recording_observer, RecordState};
 use crate::rig::{self, LoadedRig};
 
@@ -62,6 +63,10 @@ pub struct Args {
     /// Mock rigs: use the oracle (projected points + noise) instead of rendered images.
     #[arg(long)]
     pub oracle: bool,
+    /// Also record the run as MCAP with ROS 2 messages (see docs/ros.md). With --resume, give
+    /// a new file: a recording is not appended to.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
     /// Testing: behave as if Ctrl-C were pressed after this many new samples.
     #[arg(long, hide = true)]
     pub stop_after: Option<usize>,
@@ -299,6 +304,7 @@ pub fn run(args: Args) -> Result<()> {
     progress.set_message("preplan");
     progress.set_position(start as u64);
 
+    let (hw, recorder) = recording::attach_if(hw, args.record.as_deref())?;
     let (mut hips_loop, _truth) = hw.into_loop();
     hips_loop.set_observer(recording_observer(
         writer,
@@ -326,6 +332,9 @@ pub fn run(args: Args) -> Result<()> {
         return Err(anyhow::Error::new(e).context(format!("calibration stopped. {how}")));
     }
     let fits = hips_loop.static_fit().context("the Static fit")?;
+    if let Some(r) = &recorder {
+        r.camera_models(&[fits[0].model.clone(), fits[1].model.clone()]);
+    }
     let samples = hips_loop.samples_of(hips_loop.preplan())?;
     let extra = json!({
         "command": "calibrate",
@@ -341,5 +350,5 @@ pub fn run(args: Args) -> Result<()> {
             .with_context(|| format!("writing {}", p.display()))?;
     }
     println!("{text}  wrote {}", dir.display());
-    Ok(())
+    recording::finish(recorder)
 }

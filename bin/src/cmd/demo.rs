@@ -18,6 +18,7 @@ use serde_json::json;
 use crate::app::fit_report::residual_plot;
 use crate::app::hardware::{open_rig, OpenOptions, RigCameras};
 use crate::app::mock_rig::rig_or_default;
+use crate::app::recording;
 use crate::app::plan::{make_plan, plan_settings};
 use crate::app::session::{recording_observer, run_demo, RecordState, SessionResult};
 use crate::rig::{ArmDriver, CameraDriver, LoadedRig};
@@ -44,6 +45,10 @@ pub struct Args {
     /// Preplan candidates drawn from the Halton sequence.
     #[arg(long, default_value_t = 20_000)]
     pub candidates: usize,
+    /// Also record the run as MCAP with ROS 2 messages (joint states, images, detections,
+    /// camera infos, tf, approach estimates; see docs/ros.md).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 fn write_models(dir: &Path, prefix: &str, r: &[hips::camera::CameraModel; 2]) -> Result<()> {
@@ -174,8 +179,18 @@ pub fn run(args: Args) -> Result<()> {
     progress.set_message(if oracle { "oracle" } else { "rendering" });
     let started = std::time::Instant::now();
     let observer = recording_observer(writer, progress.clone(), RecordState::default(), None);
+    let (hw, recorder) = recording::attach_if(hw, args.record.as_deref())?;
     let (mut hips_loop, _) = hw.into_loop();
-    let result = run_demo(&mut hips_loop, &truth, &poses, &target, &cue, observer)?;
+    let result = run_demo(
+        &mut hips_loop,
+        &truth,
+        &poses,
+        &target,
+        &cue,
+        observer,
+        recorder.as_ref(),
+    )?;
+    recording::finish(recorder)?;
     progress.finish_and_clear();
     let elapsed_s = started.elapsed().as_secs_f64();
 

@@ -7,6 +7,7 @@ pub mod detect;
 pub mod ids;
 pub mod mock_servo;
 pub mod model;
+pub mod model_export;
 pub mod move_cmd;
 pub mod refit;
 pub mod servo;

@@ -34,6 +34,10 @@ enum ModelCommand {
     /// Pixel pairs `uL,vL,uR,vR` on stdin → `x,y,z,cxx,cxy,cxz,cyy,cyz,czz` on stdout: the point
     /// and the 6 unique entries of its covariance (world units²) for pixel noise --sigma-px.
     Triangulate(TriangulateArgs),
+    /// Write the model as an mrcal `.cameramodel` or a ROS `camera_info` YAML.
+    Export(super::model_export::ExportArgs),
+    /// Read an mrcal `.cameramodel` (pinhole, CAHVOR, CAHVORE) into a JPL model file.
+    Import(super::model_export::ImportArgs),
 }
 
 /// World length unit of the model files.
@@ -88,6 +92,8 @@ pub fn run(args: ModelArgs) -> anyhow::Result<()> {
     let mut out = BufWriter::new(stdout.lock());
     match args.command {
         ModelCommand::Info(a) => info(&a, &mut out)?,
+        ModelCommand::Export(a) => super::model_export::export(&a)?,
+        ModelCommand::Import(a) => super::model_export::import(&a)?,
         ModelCommand::Project(a) => {
             let m = load(&a.file, &a.unit)?;
             filter(stdin.lock(), &mut out, 3, "x,y,z", |_, v| {

@@ -17,6 +17,7 @@ use vision::apriltag::AprilTagConfig;
 
 use crate::app::hardware::{open_rig, OpenOptions};
 use crate::app::mock_rig::rig_or_default;
+use crate::app::recording;
 use crate::app::motion::{
     board_cues, capture_pair, confirm_motion, describe, load_models, natural_feature,
     parse_offset_mm, parse_pixel, parse_stereo_pixel,
@@ -62,6 +63,9 @@ pub struct Args {
     /// Write the report as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Also record the move as MCAP with ROS 2 messages (see docs/ros.md).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 fn observations_of(dir: &std::path::Path) -> Result<Option<Vec<Observation>>> {
@@ -100,9 +104,13 @@ pub fn run(args: Args) -> Result<()> {
     let sigma = args
         .target_sigma_px
         .unwrap_or(loaded.rig.hips.pixel_sigma_px);
-    let (hips, truth) = hw.into_loop();
     let models = load_models(&args.models)?;
+    let (hw, recorder) = recording::attach_if(hw, args.record.as_deref())?;
+    let (hips, truth) = hw.into_loop();
     let mut hips = hips.with_nominal_models(models.clone());
+    if let Some(r) = &recorder {
+        r.camera_models(&models);
+    }
     let mode = if args.static_only {
         MoveMode::Static
     } else {
@@ -197,7 +205,16 @@ pub fn run(args: Args) -> Result<()> {
             args.yes,
         )?;
     }
+    if let Some(r) = &recorder {
+        hips.set_observer(r.observer(Box::new(|_| Ok(()))));
+    }
     let report = execute_target_move(&mut hips, &target, plan, sigma).context("moving")?;
+    if let Some(r) = &recorder {
+        r.approach(&report.step_log);
+        if let Some(m) = hips.models() {
+            r.camera_models(m);
+        }
+    }
     print_report(&report);
     let truth_tool_m = truth.as_ref().and_then(|t| t.tool_position().ok());
     if let Some(t) = truth_tool_m {
@@ -218,7 +235,7 @@ pub fn run(args: Args) -> Result<()> {
         std::fs::write(path, serde_json::to_string_pretty(&doc)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
-    Ok(())
+    recording::finish(recorder)
 }
 
 fn print_report(r: &MoveReport) {

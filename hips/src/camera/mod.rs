@@ -22,6 +22,7 @@
 mod cahv;
 mod cahvor;
 mod cahvore;
+pub mod cameramodel;
 mod gauge;
 pub mod internal;
 pub mod mrcal;
@@ -29,6 +30,7 @@ pub mod params;
 pub mod pinhole;
 mod project;
 mod radial;
+pub mod ros;
 mod square_centre;
 pub mod unproject;
 

@@ -1,0 +1,102 @@
+#!/usr/bin/env python3
+"""Decode every message of a hips MCAP recording with Foxglove's own Python readers.
+
+    pip install mcap mcap-ros2-support
+    hips demo --record run.mcap        # or calibrate / move / backlash --record
+    python3 bench/mcap_decode.py run.mcap [--allow-truncated]
+
+The readers are `mcap` (the file: chunks, CRCs, summary) and `mcap-ros2-support` (the ros2msg
+schemas and CDR data), neither written by this project. For each topic the script prints the
+schema, the message count and the log-time span, and checks a few things that could be wrong:
+joint names and lengths, that the images are PNG, plumb_bob camera infos with 5 coefficients,
+unit quaternions in /tf, annotations with finite points, approach steps numbered from 1.
+--allow-truncated reads a file cut short (a killed process) as far as it goes, without the
+summary. Exits non-zero on the first failure.
+"""
+
+import argparse
+import math
+import sys
+from collections import Counter, defaultdict
+
+from mcap.reader import make_reader, NonSeekingReader
+from mcap_ros2.decoder import DecoderFactory
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("file")
+    ap.add_argument("--allow-truncated", action="store_true")
+    args = ap.parse_args()
+
+    counts = Counter()
+    schemas = {}
+    span = defaultdict(lambda: [math.inf, -math.inf])
+    problems = []
+
+    def check(cond, what):
+        if not cond:
+            problems.append(what)
+
+    with open(args.file, "rb") as f:
+        if args.allow_truncated:
+            reader = NonSeekingReader(f, decoder_factories=[DecoderFactory()])
+        else:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            summary = reader.get_summary()
+            check(summary is not None, "no summary section")
+            print(f"summary: {len(summary.chunk_indexes)} chunks, "
+                  f"{summary.statistics.message_count} messages")
+        it = reader.iter_decoded_messages()
+        try:
+            for schema, channel, message, msg in it:
+                t = channel.topic
+                counts[t] += 1
+                schemas[t] = schema.name
+                s = span[t]
+                s[0] = min(s[0], message.log_time)
+                s[1] = max(s[1], message.log_time)
+                if schema.name == "sensor_msgs/msg/JointState":
+                    check(len(msg.name) == len(msg.position) > 0, f"{t}: names/positions")
+                    check(all(math.isfinite(x) for x in msg.position), f"{t}: positions")
+                elif schema.name == "sensor_msgs/msg/CompressedImage":
+                    check(msg.format == "png" and bytes(msg.data[:4]) == b"\x89PNG",
+                          f"{t}: not a PNG")
+                elif schema.name == "sensor_msgs/msg/CameraInfo":
+                    check(msg.distortion_model == "plumb_bob" and len(msg.d) == 5,
+                          f"{t}: plumb_bob")
+                    check(msg.k[0] > 0 and msg.k[4] > 0 and msg.width > 0, f"{t}: K/size")
+                elif schema.name == "tf2_msgs/msg/TFMessage":
+                    for tr in msg.transforms:
+                        q = tr.transform.rotation
+                        n = math.sqrt(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2)
+                        check(abs(n - 1) < 1e-9, f"{t}: quaternion norm {n}")
+                        check(tr.header.frame_id == "base", f"{t}: parent {tr.header.frame_id}")
+                elif schema.name == "foxglove_msgs/msg/ImageAnnotations":
+                    for p in msg.points:
+                        check(all(math.isfinite(q.x) and math.isfinite(q.y) for q in p.points),
+                              f"{t}: points")
+                elif schema.name == "hips_msgs/msg/ApproachEstimate":
+                    check(msg.step >= 1, f"{t}: step {msg.step}")
+                    check(all(math.isfinite(x) for x in (msg.target.x, msg.target.y,
+                                                         msg.target.z)), f"{t}: target")
+        except Exception as e:  # a truncated file ends in a partial record
+            if not args.allow_truncated:
+                raise
+            print(f"stopped at the cut: {type(e).__name__}: {e}")
+
+    total = sum(counts.values())
+    for t in sorted(counts):
+        a, b = span[t]
+        print(f"{t:32s} {schemas[t]:38s} {counts[t]:6d}  t {a / 1e9:9.3f} .. {b / 1e9:9.3f} s")
+    print(f"decoded {total} messages on {len(counts)} topics")
+    if problems:
+        for p in problems[:20]:
+            print("FAIL:", p)
+        sys.exit(1)
+    if total == 0:
+        sys.exit("no message decoded")
+
+
+if __name__ == "__main__":
+    main()
