@@ -1,5 +1,5 @@
 //! The library side of the `hips` command: the parts that take outside input and are worth
 //! testing (and fuzzing) on their own. The command itself is `main.rs`.
 
-pub mod rig;
 pub mod record;
+pub mod rig;

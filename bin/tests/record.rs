@@ -203,7 +203,9 @@ fn camera(x: f64) -> CameraModel {
 }
 
 fn pair(clock: &SimClock, k: u64) -> StereoFrame {
-    let img = GrayImage::from_fn(64, 48, |x, y| image::Luma([((x * 3 + y * 5 + k as u32) % 256) as u8]));
+    let img = GrayImage::from_fn(64, 48, |x, y| {
+        image::Luma([((x * 3 + y * 5 + k as u32) % 256) as u8])
+    });
     let f = Frame {
         image: img,
         timestamp: clock.now(),
@@ -267,16 +269,22 @@ fn a_recording_reads_back_with_the_mcap_reader_and_decodes_by_its_own_schemas() 
     let summary = record(&path, 3).finish().unwrap();
     let bytes = std::fs::read(&path).unwrap();
 
-    let s = mcap::Summary::read(&bytes).unwrap().expect("a summary section");
-    assert!(s.chunk_indexes.len() >= 3, "{} chunks", s.chunk_indexes.len());
+    let s = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a summary section");
+    assert!(
+        s.chunk_indexes.len() >= 3,
+        "{} chunks",
+        s.chunk_indexes.len()
+    );
     let total: u64 = summary.counts.values().sum();
     assert_eq!(s.stats.as_ref().unwrap().message_count, total);
 
     let mut counts: BTreeMap<String, u64> = BTreeMap::new();
     let mut decoded: BTreeMap<String, Vec<V>> = BTreeMap::new();
     let mut last_time = BTreeMap::new();
-    for m in mcap::MessageStream::new_with_options(&bytes, Options::ValidateChunkCrcs.into())
-        .unwrap()
+    for m in
+        mcap::MessageStream::new_with_options(&bytes, Options::ValidateChunkCrcs.into()).unwrap()
     {
         let m = m.unwrap();
         let ch = &m.channel;
@@ -305,14 +313,22 @@ fn a_recording_reads_back_with_the_mcap_reader_and_decodes_by_its_own_schemas() 
     let names: Vec<&str> = js.get("name").list().iter().map(V::str).collect();
     assert_eq!(names.len(), 4);
     let pos: Vec<f64> = js.get("position").list().iter().map(V::num).collect();
-    assert!((pos[0] - 0.2).abs() < 1e-15 && (pos[2] - 1.2).abs() < 1e-15, "{pos:?}");
+    assert!(
+        (pos[0] - 0.2).abs() < 1e-15 && (pos[2] - 1.2).abs() < 1e-15,
+        "{pos:?}"
+    );
     let stamp = js.get("header").get("stamp");
     assert_eq!(stamp.get("sec").num(), 1.0);
     assert_eq!(stamp.get("nanosec").num(), 5e8);
 
     let img = &decoded["/left/image_raw/compressed"][0];
     assert_eq!(img.get("format").str(), "png");
-    let png: Vec<u8> = img.get("data").list().iter().map(|v| v.num() as u8).collect();
+    let png: Vec<u8> = img
+        .get("data")
+        .list()
+        .iter()
+        .map(|v| v.num() as u8)
+        .collect();
     let back = image::load_from_memory(&png).unwrap().to_luma8();
     assert_eq!(back, pair(&SimClock::new(), 0).left.image);
 
@@ -322,7 +338,10 @@ fn a_recording_reads_back_with_the_mcap_reader_and_decodes_by_its_own_schemas() 
     // Foxglove's image coordinates are shifted by half a pixel from hips's.
     let centre = &pts[1].get("points").list()[0];
     assert_eq!(centre.get("x").num(), 30.5);
-    assert_eq!(decoded["/right/detections"][0].get("points").list().len(), 0);
+    assert_eq!(
+        decoded["/right/detections"][0].get("points").list().len(),
+        0
+    );
 
     let info = &decoded["/left/camera_info"][0];
     assert_eq!(info.get("distortion_model").str(), "plumb_bob");
@@ -363,9 +382,12 @@ fn a_killed_recording_is_readable_up_to_its_last_closed_chunk() {
     // A killed process runs no destructor: the file holds what the closed chunks flushed.
     std::mem::forget(rec);
     let bytes = std::fs::read(&path).unwrap();
-    assert!(mcap::Summary::read(&bytes).is_err() || matches!(mcap::Summary::read(&bytes), Ok(None)));
+    assert!(
+        mcap::Summary::read(&bytes).is_err() || matches!(mcap::Summary::read(&bytes), Ok(None))
+    );
     let mut topics: BTreeMap<String, u64> = BTreeMap::new();
-    for m in mcap::MessageStream::new_with_options(&bytes, Options::IgnoreEndMagic.into()).unwrap() {
+    for m in mcap::MessageStream::new_with_options(&bytes, Options::IgnoreEndMagic.into()).unwrap()
+    {
         match m {
             Ok(m) => *topics.entry(m.channel.topic.clone()).or_default() += 1,
             Err(_) => break, // the unfinished chunk
@@ -373,8 +395,18 @@ fn a_killed_recording_is_readable_up_to_its_last_closed_chunk() {
     }
     // Closed at each capture: the camera infos, and stops 0..3 up to their capture, are there.
     assert_eq!(topics.get("/left/camera_info"), Some(&1));
-    assert!(topics.get("/joint_states").copied().unwrap_or(0) >= 4, "{topics:?}");
-    assert!(topics.get("/left/image_raw/compressed").copied().unwrap_or(0) >= 3, "{topics:?}");
+    assert!(
+        topics.get("/joint_states").copied().unwrap_or(0) >= 4,
+        "{topics:?}"
+    );
+    assert!(
+        topics
+            .get("/left/image_raw/compressed")
+            .copied()
+            .unwrap_or(0)
+            >= 3,
+        "{topics:?}"
+    );
 
     // A finished file cut anywhere reads as a prefix, never a panic.
     let full = dir.path().join("full.mcap");

@@ -99,7 +99,10 @@ fn pinhole_cameramodel_reads_as_cahv() {
     // The camera centre is -R^T t; a point on the optical axis lands on (cx, cy).
     let p = f.model.c + 2.0 * f.model.a;
     let q = f.model.project(&p).unwrap();
-    assert!((q.x - 320.0).abs() < 1e-9 && (q.y - 240.0).abs() < 1e-9, "{q}");
+    assert!(
+        (q.x - 320.0).abs() < 1e-9 && (q.y - 240.0).abs() < 1e-9,
+        "{q}"
+    );
     let pin = hips::camera::Pinhole::from_model(&f.model).unwrap();
     assert!((pin.fx - 500.0).abs() < 1e-9 && (pin.fy - 510.0).abs() < 1e-9);
 }

@@ -18,7 +18,11 @@ const CHUNK_BYTES: u64 = 1 << 20;
 /// `fiducial_truth`).
 pub fn attach(mut hw: RigHardware, path: &Path) -> Result<(RigHardware, Recorder)> {
     let chain = hw.kinematics.chain.clone();
-    let joint_names = chain.joints().iter().map(|j| j.name().to_string()).collect();
+    let joint_names = chain
+        .joints()
+        .iter()
+        .map(|j| j.name().to_string())
+        .collect();
     let (clock, extra_frames) = match &hw.truth {
         Some(t) => {
             let truth = t.clone();

@@ -15,8 +15,8 @@ use serde_json::json;
 
 use crate::app::hardware::{open_rig, OpenOptions};
 use crate::app::mock_rig::rig_or_default;
-use crate::app::recording;
 use crate::app::motion::{confirm_motion, load_models};
+use crate::app::recording;
 use crate::plot::{draw_legend, plot_err, write_png, PALETTE};
 use crate::rig::LoadedRig;
 

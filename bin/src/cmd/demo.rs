@@ -18,8 +18,8 @@ use serde_json::json;
 use crate::app::fit_report::residual_plot;
 use crate::app::hardware::{open_rig, OpenOptions, RigCameras};
 use crate::app::mock_rig::rig_or_default;
-use crate::app::recording;
 use crate::app::plan::{make_plan, plan_settings};
+use crate::app::recording;
 use crate::app::session::{recording_observer, run_demo, RecordState, SessionResult};
 use crate::rig::{ArmDriver, CameraDriver, LoadedRig};
 

@@ -49,7 +49,10 @@ pub fn write_cameramodel(m: &MrcalModel, image_size: [u32; 2], comment: &[String
     let _ = writeln!(out, "{{");
     let _ = writeln!(out, "    'lensmodel':  '{}',", lensmodel_name(m.kind));
     let _ = writeln!(out);
-    let _ = writeln!(out, "    # intrinsics are fx,fy,cx,cy,distortion0,distortion1,....");
+    let _ = writeln!(
+        out,
+        "    # intrinsics are fx,fy,cx,cy,distortion0,distortion1,...."
+    );
     let _ = writeln!(out, "    'intrinsics': {},", list(&m.intrinsics));
     let _ = writeln!(out);
     let _ = writeln!(out, "    'rt_cam_ref': {rt},");
@@ -141,7 +144,10 @@ pub fn read_cameramodel(text: &str, path: &Path) -> Result<CameramodelFile> {
         if out.len() != n {
             return Err(p.err_at(
                 v.line,
-                &format!("'{key}' to have {n} numbers for {lens} (it has {})", out.len()),
+                &format!(
+                    "'{key}' to have {n} numbers for {lens} (it has {})",
+                    out.len()
+                ),
             ));
         }
         Ok(out)

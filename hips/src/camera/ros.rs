@@ -110,7 +110,9 @@ impl PlumbBob {
                 ),
             });
         }
-        let x0 = DVector::from_vec(vec![pin.fx, pin.fy, pin.cx, pin.cy, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let x0 = DVector::from_vec(vec![
+            pin.fx, pin.fy, pin.cx, pin.cy, 0.0, 0.0, 0.0, 0.0, 0.0,
+        ]);
         let problem = Problem {
             xy: &xy,
             px: &px,
