@@ -47,7 +47,7 @@ def main():
             check(summary is not None, "no summary section")
             print(f"summary: {len(summary.chunk_indexes)} chunks, "
                   f"{summary.statistics.message_count} messages")
-        it = reader.iter_decoded_messages()
+        it = reader.iter_decoded_messages(log_time_order=not args.allow_truncated)
         try:
             for schema, channel, message, msg in it:
                 t = channel.topic
