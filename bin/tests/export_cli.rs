@@ -60,7 +60,10 @@ fn mrcal_export_and_import_give_the_same_projections() {
     );
     assert!(o.status.success(), "{}", text(&o));
     let written = std::fs::read_to_string(&cm).unwrap();
-    assert!(written.contains("LENSMODEL_CAHVORE_linearity=1.0"), "{written}");
+    assert!(
+        written.contains("LENSMODEL_CAHVORE_linearity=1.0"),
+        "{written}"
+    );
     let o = hips(
         &[
             "model",
@@ -72,14 +75,8 @@ fn mrcal_export_and_import_give_the_same_projections() {
         None,
     );
     assert!(o.status.success(), "{}", text(&o));
-    let a = hips(
-        &["model", "project", src.to_str().unwrap()],
-        Some(POINTS),
-    );
-    let b = hips(
-        &["model", "project", back.to_str().unwrap()],
-        Some(POINTS),
-    );
+    let a = hips(&["model", "project", src.to_str().unwrap()], Some(POINTS));
+    let b = hips(&["model", "project", back.to_str().unwrap()], Some(POINTS));
     let parse = |o: &Output| -> Vec<f64> {
         String::from_utf8_lossy(&o.stdout)
             .split(|c: char| c == ',' || c.is_whitespace())
@@ -89,8 +86,9 @@ fn mrcal_export_and_import_give_the_same_projections() {
     };
     let (pa, pb) = (parse(&a), parse(&b));
     assert_eq!(pa.len(), 8, "{}", text(&a));
+    // The file's 10-digit vectors carry a skew of ~1e-10 rad that mrcal's form drops.
     for (x, y) in pa.iter().zip(&pb) {
-        assert!((x - y).abs() < 1e-9, "{x} vs {y}");
+        assert!((x - y).abs() < 1e-6, "{x} vs {y}");
     }
 }
 
@@ -98,7 +96,13 @@ fn mrcal_export_and_import_give_the_same_projections() {
 fn a_skewed_model_is_refused_unless_the_skew_is_dropped() {
     let src = model("paper-left.cahvor");
     let o = hips(
-        &["model", "export", "--format", "mrcal", src.to_str().unwrap()],
+        &[
+            "model",
+            "export",
+            "--format",
+            "mrcal",
+            src.to_str().unwrap(),
+        ],
         None,
     );
     assert!(!o.status.success());
@@ -158,8 +162,6 @@ fn demo_record_writes_an_mcap_with_every_topic() {
         &[
             "demo",
             "--oracle",
-            "--candidates",
-            "2000",
             "--out",
             dir.path().join("run").to_str().unwrap(),
             "--record",

@@ -66,27 +66,27 @@ impl CdrWriter {
 
     /// A `string`.
     pub fn string(&mut self, s: &str) -> &mut Self {
-        self.len(s.len() + 1);
+        self.seq_len(s.len() + 1);
         self.buf.extend_from_slice(s.as_bytes());
         self.buf.push(0);
         self
     }
 
     /// The `u32` length of a sequence (saturating: a message never holds 4 G elements).
-    pub fn len(&mut self, n: usize) -> &mut Self {
+    pub fn seq_len(&mut self, n: usize) -> &mut Self {
         self.u32(u32::try_from(n).unwrap_or(u32::MAX))
     }
 
     /// A `uint8[]` sequence.
     pub fn bytes(&mut self, b: &[u8]) -> &mut Self {
-        self.len(b.len());
+        self.seq_len(b.len());
         self.buf.extend_from_slice(b);
         self
     }
 
     /// A `float64[]` sequence.
     pub fn f64_seq(&mut self, v: &[f64]) -> &mut Self {
-        self.len(v.len());
+        self.seq_len(v.len());
         self.f64_array(v)
     }
 
@@ -100,7 +100,7 @@ impl CdrWriter {
 
     /// A `string[]` sequence.
     pub fn string_seq<S: AsRef<str>>(&mut self, v: &[S]) -> &mut Self {
-        self.len(v.len());
+        self.seq_len(v.len());
         for s in v {
             self.string(s.as_ref());
         }

@@ -308,7 +308,7 @@ impl Recorder {
             if g.setup.image_size[k].is_none() {
                 g.setup.image_size[k] = Some([img.width(), img.height()]);
             }
-            if img.width() * img.height() <= 1 {
+            if u64::from(img.width()) * u64::from(img.height()) <= 1 {
                 continue;
             }
             match png(img) {

@@ -246,7 +246,7 @@ pub struct Tf {
 /// `tf2_msgs/msg/TFMessage`.
 pub fn tf_message(stamp: Stamp, transforms: &[Tf]) -> Vec<u8> {
     let mut w = CdrWriter::new();
-    w.len(transforms.len());
+    w.seq_len(transforms.len());
     for t in transforms {
         header(&mut w, stamp, &t.parent);
         w.string(&t.child);
@@ -289,21 +289,21 @@ pub fn image_annotations(stamp: Stamp, detections: &[Annotation]) -> Vec<u8> {
         points.push((1, vec![d.centre], red));
     }
     let mut w = CdrWriter::new();
-    w.len(0);
-    w.len(points.len());
+    w.seq_len(0);
+    w.seq_len(points.len());
     for (kind, pts, c) in &points {
         w.i32(stamp.sec).u32(stamp.nanosec);
         w.u8(*kind);
-        w.len(pts.len());
+        w.seq_len(pts.len());
         for q in pts {
             point2(&mut w, q);
         }
         color(&mut w, *c);
-        w.len(0);
+        w.seq_len(0);
         color(&mut w, [0.0; 4]);
         w.f64(2.0);
     }
-    w.len(0);
+    w.seq_len(0);
     w.into_bytes()
 }
 
