@@ -59,6 +59,8 @@ use vision::VisionError;
 use super::mock_hardware::{lock_queue, mock_parts, mock_scene, OracleQueue};
 pub use super::mock_hardware::{MockTruth, OracleCameras};
 use super::rig_settings::{loop_settings, nominal_kinematics, nominal_models};
+use hips_bin::record::Recorder;
+
 use crate::rig::{
     identity_of, ArmDriver, CameraDriver, CameraSection, FiducialKind, FocusField, LoadedRig, Rig,
 };
@@ -107,6 +109,8 @@ pub struct RigArm {
     /// Hardware in the loop: the simulated cameras' view of the arm, set to the joint angles
     /// the real servos report plus these offsets (rad, `[mock]` joint offset errors).
     pub hil: Option<(TruthHandle, Vec<f64>)>,
+    /// `--record`: every joint reading also goes to the recording.
+    pub recorder: Option<Recorder>,
 }
 
 impl RigArm {
@@ -138,6 +142,9 @@ impl Arm for RigArm {
             RigArmDriver::Dynamixel(a) => a.read_joints()?,
         };
         self.publish(&q);
+        if let Some(r) = &self.recorder {
+            r.joints(&q);
+        }
         Ok(q)
     }
 
@@ -166,6 +173,9 @@ impl Arm for RigArm {
             RigArmDriver::Dynamixel(a) => a.move_to(goal_rad, timeout)?,
         };
         self.publish(&q);
+        if let Some(r) = &self.recorder {
+            r.joints(&q);
+        }
         Ok(q)
     }
 
@@ -205,6 +215,8 @@ pub enum RigCameras {
     V4l2SideBySide(Box<V4l2SideBySideCamera>),
     /// A recorded folder of pairs.
     Replay(Box<ReplayCamera>),
+    /// Any of the above, each pair also going to the recording (`--record`).
+    Recorded(Box<RigCameras>, Recorder),
 }
 
 /// What the run's record says about one V4L2 camera: the mode and every control as read
@@ -239,6 +251,7 @@ impl RigCameras {
                 "layout": "side-by-side",
                 "cameras": [source_record("both", c.source())],
             })),
+            RigCameras::Recorded(c, _) => c.record(),
             _ => None,
         }
     }
@@ -254,6 +267,11 @@ impl StereoCamera for RigCameras {
             RigCameras::V4l2(c) => c.capture()?,
             RigCameras::V4l2SideBySide(c) => c.capture()?,
             RigCameras::Replay(c) => c.capture()?,
+            RigCameras::Recorded(c, r) => {
+                let pair = c.capture()?;
+                r.frames(&pair);
+                pair
+            }
         })
     }
 
@@ -261,6 +279,7 @@ impl StereoCamera for RigCameras {
         match self {
             RigCameras::V4l2(c) => c.focus(),
             RigCameras::V4l2SideBySide(c) => c.focus(),
+            RigCameras::Recorded(c, _) => c.focus(),
             _ => [None, None],
         }
     }
@@ -274,6 +293,8 @@ pub enum RigTracker {
     Blob(Box<BlobTracker>),
     /// The oracle's measurements, in capture order (left, then right).
     Oracle(OracleQueue),
+    /// Any of the above, each answer also going to the recording (`--record`).
+    Recorded(Box<RigTracker>, Recorder),
 }
 
 impl FiducialTracker for RigTracker {
@@ -297,6 +318,11 @@ impl FiducialTracker for RigTracker {
                     corners: None,
                     margin: f64::INFINITY,
                 })
+            }
+            RigTracker::Recorded(t, r) => {
+                let found = t.find(image, predicted_px)?;
+                r.detection(found.as_ref());
+                found
             }
         })
     }
@@ -638,6 +664,7 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
         speed_rad_s: arm_speed_rad_s(rig),
         guard: Some((kinematics.clone(), guard)),
         hil,
+        recorder: None,
     };
     arm.set_stop_token(super::signals::stop_token());
     super::signals::set_torque_off_on_exit(s.torque_off_on_exit);
@@ -716,6 +743,7 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
             RigTracker::AprilTag(_) => "apriltag",
             RigTracker::Blob(_) => "blob",
             RigTracker::Oracle(_) => "oracle",
+            RigTracker::Recorded(..) => "recorded",
         }
     );
     Ok(RigHardware {

@@ -7,6 +7,7 @@ pub mod mock_hardware;
 pub mod mock_rig;
 pub mod motion;
 pub mod plan;
+pub mod recording;
 pub mod rig_settings;
 pub mod session;
 pub mod signals;

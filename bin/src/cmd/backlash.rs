@@ -21,6 +21,7 @@ use crate::app::hardware::{open_rig, OpenOptions, RigCameras};
 use crate::app::mock_rig::rig_or_default;
 use crate::app::motion::{confirm_motion, load_models};
 use crate::app::plan::{make_plan, plan_settings, pose_in_view};
+use crate::app::recording;
 use crate::plot::{draw_legend, plot_err, write_png, PALETTE};
 use crate::rig::{ArmDriver, FiducialKind, LoadedRig};
 
@@ -86,6 +87,9 @@ pub struct Args {
     /// Do not ask before moving a real arm.
     #[arg(long)]
     pub yes: bool,
+    /// Also record the run as MCAP with ROS 2 messages (see docs/ros.md).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 /// The backlash a servo's data sheet gives (deg), where known: ROBOTIS X-series 0.25°,
@@ -247,6 +251,10 @@ pub fn run(args: Args) -> Result<()> {
             args.yes,
         )?;
     }
+    let (hw, recorder) = recording::attach_if(hw, args.record.as_deref())?;
+    if let (Some(r), Some(_)) = (&recorder, &args.models) {
+        r.camera_models(&models);
+    }
     let (mut hips, _truth) = hw.into_loop();
     hips = hips.with_nominal_models(models);
     let progress = ProgressBar::new((plan.tests.len() * plan.offsets_rad.len() * 2) as u64);
@@ -256,12 +264,15 @@ pub fn run(args: Args) -> Result<()> {
     let result = run_backlash(&mut hips, &plan, |_| progress.inc(1));
     progress.finish_and_clear();
     if result.is_err() && crate::app::signals::interrupted() {
+        // Dropping the recorder finishes the MCAP up to here.
+        drop(recorder);
         return Err(crate::app::signals::stopped(
             &mut hips.arm,
             "The backlash run was cut short; nothing was written.",
         ));
     }
     let run = result.context("backlash run")?;
+    recording::finish(recorder)?;
     let position = hips.arm.read_joints().ok();
 
     println!(

@@ -19,6 +19,7 @@ use crate::app::fit_report::residual_plot;
 use crate::app::hardware::{open_rig, OpenOptions, RigCameras};
 use crate::app::mock_rig::rig_or_default;
 use crate::app::plan::{make_plan, plan_settings};
+use crate::app::recording;
 use crate::app::session::{recording_observer, run_demo, RecordState, SessionResult};
 use crate::rig::{CameraDriver, LoadedRig};
 
@@ -48,6 +49,10 @@ pub struct Args {
     /// Preplan candidates drawn from the Halton sequence.
     #[arg(long, default_value_t = 20_000)]
     pub candidates: usize,
+    /// Also record the run as MCAP with ROS 2 messages (joint states, images, detections,
+    /// camera infos, tf, approach estimates; see docs/ros.md).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 fn write_models(dir: &Path, prefix: &str, r: &[hips::camera::CameraModel; 2]) -> Result<()> {
@@ -179,17 +184,29 @@ pub fn run(args: Args) -> Result<()> {
     progress.set_message(if oracle { "oracle" } else { "rendering" });
     let started = std::time::Instant::now();
     let observer = recording_observer(writer, progress.clone(), RecordState::default(), None);
+    let (hw, recorder) = recording::attach_if(hw, args.record.as_deref())?;
     let (mut hips_loop, _) = hw.into_loop();
-    let result = match run_demo(&mut hips_loop, &truth, &poses, &target, &cue, observer) {
+    let result = match run_demo(
+        &mut hips_loop,
+        &truth,
+        &poses,
+        &target,
+        &cue,
+        observer,
+        recorder.as_ref(),
+    ) {
         Ok(r) => r,
         Err(_) if crate::app::signals::interrupted() => {
+            // Dropping the recorder finishes the MCAP up to here.
+            drop(recorder);
             return Err(crate::app::signals::stopped(
                 &mut hips_loop.arm,
                 &format!("The samples so far are in {}.", out.display()),
-            ))
+            ));
         }
         Err(e) => return Err(e),
     };
+    recording::finish(recorder)?;
     progress.finish_and_clear();
     let elapsed_s = started.elapsed().as_secs_f64();
 

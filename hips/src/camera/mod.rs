@@ -23,6 +23,7 @@ pub mod baseline;
 mod cahv;
 mod cahvor;
 mod cahvore;
+pub mod cameramodel;
 mod gauge;
 pub mod internal;
 pub mod mrcal;
@@ -30,6 +31,7 @@ pub mod params;
 pub mod pinhole;
 mod project;
 mod radial;
+pub mod ros;
 mod square_centre;
 pub mod unproject;
 
