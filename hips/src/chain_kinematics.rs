@@ -1,5 +1,6 @@
 //! [`Kinematics`] of a [`Chain`] with IK options: the nominal kinematics the HIPS loop and
-//! planner run on for a real (or simulated) serial arm.
+//! planner run on for a real (or simulated) serial arm; the kinematics a bundle fit corrects
+//! ([`Kinematics::chain`], [`Kinematics::with_chain`]), for the paper arm and URDF arms alike.
 
 use nalgebra::{Unit, Vector3};
 
@@ -43,6 +44,19 @@ impl Kinematics for ChainKinematics {
 
     fn fiducial_position(&self, q: &[f64]) -> Result<Vector3<f64>> {
         self.chain.fiducial_position(q)
+    }
+
+    fn chain(&self) -> Option<&Chain> {
+        Some(&self.chain)
+    }
+
+    /// The corrected chain with the same IK options: IK by damped least squares on the
+    /// corrected chain, seeded with the joints the loop passes (the current ones).
+    fn with_chain(&self, chain: Chain) -> Option<Self> {
+        Some(Self {
+            chain,
+            ik: self.ik.clone(),
+        })
     }
 
     fn inverse(

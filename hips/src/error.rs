@@ -241,6 +241,15 @@ pub enum HipsError {
         /// The operating system's message.
         reason: String,
     },
+
+    /// A file could not be written.
+    #[error("cannot write {path}: {reason}")]
+    WriteFile {
+        /// The file's path.
+        path: String,
+        /// The operating system's message.
+        reason: String,
+    },
 }
 
 /// Result alias of the `hips` crate.

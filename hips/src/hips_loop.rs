@@ -12,23 +12,15 @@ use nalgebra::{Vector2, Vector3};
 
 use crate::camera::CameraModel;
 use crate::error::{HipsError, Result};
-use crate::estimate::{static_fit, FitOptions, FitResult, OnlineEstimator, Sample, WeightPolicy};
+pub use crate::estimate::Observation;
+use crate::estimate::{
+    bundle_fit, static_fit, BundleEstimator, BundleOptions, BundleResult, CameraEstimator,
+    Corrections, Estimator, EstimatorKind, FitOptions, FitResult, Sample, WeightPolicy,
+};
 use crate::hardware::{Arm, Detection, FiducialTracker, StereoCamera};
 use crate::planner::{take_up_waypoint, Kinematics, PlannerSettings};
 use crate::target::{Target, TargetEstimate};
 use crate::uncertainty::{predict_target_uncertainty, TargetUncertainty};
-
-/// One stop of the arm: the joints read back at rest and the fiducial pixel in each camera,
-/// `None` where it was not seen.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Observation {
-    /// Joint angles read at rest after the move (rad).
-    pub joints: Vec<f64>,
-    /// Fiducial pixel per camera `[left, right]` (px), `None` when not seen.
-    pub pixels: [Option<Vector2<f64>>; 2],
-    /// Why a camera gave no pixel (tracker error text), per camera.
-    pub misses: [Option<String>; 2],
-}
 
 /// Which stop of the arm an [`ObservationEvent`] reports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -115,6 +107,11 @@ pub struct LoopSettings {
     pub tool_axis: Option<Vector3<f64>>,
     /// Where a tag's pixel comes from.
     pub tag_centre: TagCentre,
+    /// The estimator of [`HipsLoop::approach`].
+    pub estimator: EstimatorKind,
+    /// The kinematic corrections [`HipsLoop::bundle_fit`] and the bundle estimator may
+    /// estimate (those the data cannot carry are dropped by the rank test).
+    pub corrections: Corrections,
 }
 
 impl Default for LoopSettings {
@@ -126,6 +123,8 @@ impl Default for LoopSettings {
             planner: PlannerSettings::default(),
             tool_axis: None,
             tag_centre: TagCentre::default(),
+            estimator: EstimatorKind::default(),
+            corrections: Corrections::default(),
         }
     }
 }
@@ -170,6 +169,8 @@ pub struct ApproachReport {
     /// target pixels; for a frame target, as if its point were triangulated directly). `None`
     /// when it cannot be computed (e.g. a camera never fitted).
     pub predicted: Option<TargetUncertainty>,
+    /// The estimator that ran.
+    pub estimator: EstimatorKind,
 }
 
 /// The HIPS loop over one arm, one stereo pair, one tracker and the nominal kinematics.
@@ -188,6 +189,8 @@ pub struct HipsLoop<A, C, T, K> {
     models: Option<[CameraModel; 2]>,
     preplan: Vec<Observation>,
     fits: Option<[FitResult; 2]>,
+    bundle: Option<BundleResult>,
+    corrected: Option<K>,
     observer: Option<Observer>,
 }
 
@@ -223,6 +226,8 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             models: None,
             preplan: Vec::new(),
             fits: None,
+            bundle: None,
+            corrected: None,
             observer: None,
         }
     }
@@ -272,6 +277,39 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         self.models.as_ref()
     }
 
+    /// Compute with corrected kinematics (e.g. a calibration's `kinematics.urdf`) instead of
+    /// the nominal ones: FK of the samples, IK of moves, the bundle's start stays nominal.
+    pub fn with_corrected_kinematics(mut self, kinematics: K) -> Self {
+        self.corrected = Some(kinematics);
+        self
+    }
+
+    /// The kinematics moves and samples use: the corrected ones when set (by
+    /// [`HipsLoop::bundle_fit`] or [`HipsLoop::with_corrected_kinematics`]), else the nominal.
+    pub fn active_kinematics(&self) -> &K {
+        self.corrected.as_ref().unwrap_or(&self.kinematics)
+    }
+
+    /// The corrected kinematics, if any.
+    pub fn corrected_kinematics(&self) -> Option<&K> {
+        self.corrected.as_ref()
+    }
+
+    /// The bundle fit of the preplan, after [`HipsLoop::bundle_fit`].
+    pub fn bundle(&self) -> Option<&BundleResult> {
+        self.bundle.as_ref()
+    }
+
+    /// The fits a Static move predicts its precision from: the bundle's camera parts after
+    /// [`HipsLoop::bundle_fit`], else the static fits.
+    pub fn calibration_fits(&self) -> Option<[&FitResult; 2]> {
+        match (&self.bundle, &self.fits) {
+            (Some(b), _) => Some([&b.fits[0], &b.fits[1]]),
+            (None, Some(f)) => Some([&f[0], &f[1]]),
+            _ => None,
+        }
+    }
+
     /// The static fits, after [`HipsLoop::static_fit`].
     pub fn fits(&self) -> Option<&[FitResult; 2]> {
         self.fits.as_ref()
@@ -289,7 +327,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             .cameras
             .capture()
             .map_err(hw(format!("capturing images {what}")))?;
-        let p = self.kinematics.fiducial_position(&joints)?;
+        let p = self.active_kinematics().fiducial_position(&joints)?;
         let mut pixels = [None, None];
         let mut misses = [None, None];
         for (k, image) in [&frame.left.image, &frame.right.image]
@@ -405,11 +443,11 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         Ok(self.preplan.clone())
     }
 
-    /// Per-camera samples (nominal FK point, pixel) of observations.
+    /// Per-camera samples (FK point of [`HipsLoop::active_kinematics`], pixel) of observations.
     pub fn samples_of(&self, observations: &[Observation]) -> Result<[Vec<Sample>; 2]> {
         let mut out = [Vec::new(), Vec::new()];
         for o in observations {
-            let p = self.kinematics.fiducial_position(&o.joints)?;
+            let p = self.active_kinematics().fiducial_position(&o.joints)?;
             for (k, px) in o.pixels.iter().enumerate() {
                 if let Some(q) = px {
                     out[k].push(Sample::new(p, *q));
@@ -440,35 +478,137 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         Ok(fits)
     }
 
-    /// On-Line HIPS approach to `target`: move to the start T̂ + d·s (no sample), then N goals
-    /// from the standoff to the target estimate; at each, move (subdivided), sample where the
-    /// fiducial is seen, refit eq. 2, re-target, re-plan the next goal from the new estimate.
-    /// Finally re-triangulate and command the IK solution of the final estimate.
-    pub fn approach(&mut self, target: &Target) -> Result<ApproachReport> {
-        self.settings.planner.validate()?;
-        let fits = self.fits.clone().ok_or_else(|| HipsError::InvalidSetting {
-            what: "approach".into(),
-            reason: "run the preplan and the static fit first".into(),
-        })?;
-        let samples = self.samples_of(&self.preplan)?;
-        let mut est: Vec<OnlineEstimator> = Vec::with_capacity(2);
-        for (k, fit) in fits.iter().enumerate() {
-            est.push(OnlineEstimator::from_static(
-                samples[k].clone(),
-                fit.clone(),
-                self.settings.policy,
-                self.settings.fit.clone(),
-            )?);
+    /// The bundle fit of the preplan (beyond the paper): both cameras and the kinematic
+    /// corrections of [`LoopSettings::corrections`] fitted together to the preplan
+    /// observations, from the Static models (run [`HipsLoop::static_fit`] first) or else the
+    /// nominal ones, corrections from zero on the nominal chain. Afterwards the loop's models
+    /// are the bundle's and its kinematics the corrected chain (Static moves use both).
+    /// Errors: kinematics that are not a chain, no models to start from, degenerate data.
+    pub fn bundle_fit(&mut self) -> Result<&BundleResult>
+    where
+        K: Clone,
+    {
+        let chain = self
+            .kinematics
+            .chain()
+            .ok_or_else(|| HipsError::InvalidSetting {
+                what: "bundle fit".into(),
+                reason: "the loop's kinematics are not a chain that can be corrected".into(),
+            })?;
+        let start = self
+            .fits
+            .as_ref()
+            .map(|f| [f[0].model.clone(), f[1].model.clone()])
+            .or_else(|| self.nominal.clone())
+            .ok_or_else(|| HipsError::InvalidSetting {
+                what: "bundle fit".into(),
+                reason: "no camera models to start from: give nominal models or run the \
+                         static fit first"
+                    .into(),
+            })?;
+        let options = BundleOptions::with_corrections(chain, &self.settings.corrections)?;
+        let fit = bundle_fit(chain, &self.preplan, [&start[0], &start[1]], &options)?;
+        let corrected = self
+            .kinematics
+            .with_chain(fit.chain.clone())
+            .ok_or_else(|| HipsError::InvalidSetting {
+                what: "bundle fit".into(),
+                reason: "the loop's kinematics cannot take a corrected chain".into(),
+            })?;
+        for d in &fit.dropped {
+            tracing::info!("bundle fit: `{}` not estimated: {}", d.name, d.reason);
         }
+        self.models = Some(fit.models.clone());
+        self.corrected = Some(corrected);
+        Ok(self.bundle.insert(fit))
+    }
+
+    /// The estimator of [`LoopSettings::estimator`], started from the calibration: the
+    /// camera estimator from the Static fits, the bundle estimator from the preplan's bundle
+    /// fit (computed now if [`HipsLoop::bundle_fit`] did not run).
+    pub fn start_estimator(&mut self) -> Result<Box<dyn Estimator<K>>>
+    where
+        K: Clone + 'static,
+    {
+        match self.settings.estimator {
+            EstimatorKind::Camera => {
+                let fits = self.fits.clone().ok_or_else(|| HipsError::InvalidSetting {
+                    what: "approach".into(),
+                    reason: "run the preplan and the static fit first".into(),
+                })?;
+                // The paper's fit computes with the kinematics the Static fits were made with.
+                Ok(Box::new(CameraEstimator::new(
+                    self.active_kinematics().clone(),
+                    &self.preplan,
+                    fits,
+                    self.settings.policy,
+                    self.settings.fit.clone(),
+                )?))
+            }
+            EstimatorKind::Bundle => {
+                if self.bundle.is_none() {
+                    self.bundle_fit()?;
+                }
+                let chain = self
+                    .kinematics
+                    .chain()
+                    .ok_or_else(|| HipsError::InvalidSetting {
+                        what: "bundle estimator".into(),
+                        reason: "the loop's kinematics are not a chain that can be corrected"
+                            .into(),
+                    })?;
+                let options = BundleOptions::with_corrections(chain, &self.settings.corrections)?;
+                let fit = self
+                    .bundle
+                    .clone()
+                    .ok_or_else(|| HipsError::InvalidSetting {
+                        what: "bundle estimator".into(),
+                        reason: "no bundle fit of the preplan".into(),
+                    })?;
+                Ok(Box::new(BundleEstimator::from_fit(
+                    self.kinematics.clone(),
+                    self.preplan.clone(),
+                    fit,
+                    options,
+                )?))
+            }
+        }
+    }
+
+    /// On-Line HIPS approach to `target` with the estimator of [`LoopSettings::estimator`]
+    /// ([`HipsLoop::start_estimator`], then [`HipsLoop::approach_with`]).
+    pub fn approach(&mut self, target: &Target) -> Result<ApproachReport>
+    where
+        K: Clone + 'static,
+    {
+        let mut est = self.start_estimator()?;
+        self.approach_with(target, est.as_mut())
+    }
+
+    /// On-Line HIPS approach to `target` with estimator `est`: move to the start T̂ + d·s (no
+    /// sample), then N goals from the standoff to the target estimate; at each, move
+    /// (subdivided, IK of the estimator's kinematics), observe, add the observation and refit,
+    /// re-target, re-plan the next goal from the new estimate. Finally re-triangulate and
+    /// command the IK solution of the final estimate. The loop keeps the final models.
+    pub fn approach_with<E: Estimator<K> + ?Sized>(
+        &mut self,
+        target: &Target,
+        est: &mut E,
+    ) -> Result<ApproachReport> {
+        self.settings.planner.validate()?;
         let planner = self.settings.planner;
         let axis = self.settings.tool_axis;
         let lower = self.kinematics.lower_limits_rad();
         let mut current = self.read_now("before the approach")?;
-        let mut estimate = target.resolve([est[0].model(), est[1].model()])?;
+        let resolve = |est: &E| {
+            let m = est.models();
+            target.resolve([&m[0], &m[1]])
+        };
+        let mut estimate = resolve(est)?;
         let standoff = planner.standoff(estimate.frame.as_ref())?;
         // Go to the start of the approach, T̂ + d·s, without sampling.
         let start = planner.start(&estimate.point, &standoff);
-        let q_start = self.kinematics.inverse(&start, axis.as_ref(), &current)?;
+        let q_start = est.kinematics().inverse(&start, axis.as_ref(), &current)?;
         for (m, q) in planner
             .moves(&current, &q_start, lower.as_deref())?
             .iter()
@@ -481,30 +621,27 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         let mut stopped_early = false;
         for j in 1..=planner.steps {
             let goal = planner.goal(j, &estimate.point, &standoff);
-            let q_goal = self.kinematics.inverse(&goal, axis.as_ref(), &current)?;
+            let q_goal = est.kinematics().inverse(&goal, axis.as_ref(), &current)?;
             let moves = planner.moves(&current, &q_goal, lower.as_deref())?;
             for (m, q) in moves.iter().enumerate() {
                 current = self.move_to(q, &format!("on approach step {j} (move {m})"))?;
             }
             let obs = self.observe(current.clone(), &format!("at approach step {j}"))?;
             self.notify(EventKind::Transition { step: j }, &q_goal, &obs)?;
-            let p = self.kinematics.fiducial_position(&obs.joints)?;
-            let mut sampled = [false; 2];
-            let mut newest = [None, None];
-            let mut rms = [None, None];
+            let sampled = [obs.pixels[0].is_some(), obs.pixels[1].is_some()];
             for k in 0..2 {
-                if let Some(q) = obs.pixels[k] {
-                    est[k].add(Sample::new(p, q))?;
-                    sampled[k] = true;
-                    got[k] += 1;
-                    let fit = est[k].refit()?;
-                    rms[k] = Some(fit.rms_px);
-                    newest[k] = fit.residuals_px.last().copied().flatten().map(|r| r.norm());
-                }
+                got[k] += usize::from(sampled[k]);
             }
-            let new_estimate = target.resolve([est[0].model(), est[1].model()])?;
+            let refit = if sampled.iter().any(|s| *s) {
+                est.add(&obs)?;
+                est.refit()?
+            } else {
+                Default::default()
+            };
+            let new_estimate = resolve(est)?;
             let change = (new_estimate.point - estimate.point).norm();
             estimate = new_estimate;
+            let newest = refit.newest_residual_px;
             let worst_newest = match (newest[0], newest[1]) {
                 (Some(a), Some(b)) => Some(a.max(b)),
                 _ => None,
@@ -516,7 +653,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
                 moves: moves.len(),
                 sampled,
                 newest_residual_px: newest,
-                rms_px: rms,
+                rms_px: refit.rms_px,
                 target: estimate.clone(),
                 target_change_m: change,
             });
@@ -525,8 +662,8 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
                 break;
             }
         }
-        let q_final = self
-            .kinematics
+        let q_final = est
+            .kinematics()
             .inverse(&estimate.point, axis.as_ref(), &current)?;
         for (m, q) in planner
             .moves(&current, &q_final, lower.as_deref())?
@@ -535,11 +672,10 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         {
             current = self.move_to(q, &format!("to the final target (move {m})"))?;
         }
-        self.models = Some([est[0].model().clone(), est[1].model().clone()]);
-        let predicted = match (est[0].last_fit(), est[1].last_fit()) {
-            (Some(a), Some(b)) => predict_target_uncertainty(&estimate.point, [a, b], 0.0).ok(),
-            _ => None,
-        };
+        self.models = Some(est.models().clone());
+        let predicted = est
+            .fits()
+            .and_then(|f| predict_target_uncertainty(&estimate.point, f, 0.0).ok());
         Ok(ApproachReport {
             predicted,
             final_joints: current,
@@ -547,6 +683,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             steps,
             samples: got,
             stopped_early,
+            estimator: est.kind(),
         })
     }
 }

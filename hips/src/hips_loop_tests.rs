@@ -153,6 +153,7 @@ fn diagonals_cross(c: &[Vector2<f64>; 4]) -> Vector2<f64> {
 }
 
 /// Nominal gantry kinematics: the tool is at q.
+#[derive(Clone)]
 struct Gantry;
 impl Kinematics for Gantry {
     fn dof(&self) -> usize {
@@ -546,4 +547,24 @@ fn a_tags_pixel_comes_from_its_corners_through_the_nominal_distortion() {
         off > 0.3,
         "the diagonal intersection should miss the centre: {off} px"
     );
+}
+
+#[test]
+fn bundle_estimator_on_kinematics_without_a_chain_is_refused_with_the_reason() {
+    let w = world();
+    let mut hips = make_loop(&w);
+    hips.settings.estimator = crate::estimate::EstimatorKind::Bundle;
+    hips.run_preplan(&preplan_poses()).unwrap();
+    hips.static_fit().unwrap();
+    let px = [
+        left_truth()
+            .project(&Vector3::new(0.55, 0.03, 0.22))
+            .unwrap(),
+        right_truth()
+            .project(&Vector3::new(0.55, 0.03, 0.22))
+            .unwrap(),
+    ];
+    let e = hips.approach(&Target::Image(px)).unwrap_err().to_string();
+    assert!(e.contains("not a chain"), "{e}");
+    assert!(hips.bundle_fit().is_err());
 }

@@ -28,6 +28,8 @@ pub mod target_move;
 pub mod uncertainty;
 
 #[cfg(test)]
+mod hips_loop_bundle_tests;
+#[cfg(test)]
 mod hips_loop_tests;
 #[cfg(test)]
 mod testutil;

@@ -9,6 +9,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{HipsError, Result};
+use crate::kinematics::Chain;
 use crate::target_frame::TargetFrame;
 
 /// What the planner and the loop need from an arm's nominal kinematic model. Angles in rad
@@ -31,6 +32,24 @@ pub trait Kinematics {
     /// Lowest commandable angle of each joint (rad), if known: the backlash take-up waypoint
     /// never goes below it. `None` (the default): no limits known.
     fn lower_limits_rad(&self) -> Option<Vec<f64>> {
+        None
+    }
+
+    /// The chain these kinematics compute with, when they can be corrected: the bundle fit
+    /// ([`crate::estimate::BundleEstimator`]) estimates corrections of it. `None` (the default):
+    /// not a chain, only camera-only estimation applies.
+    fn chain(&self) -> Option<&Chain> {
+        None
+    }
+
+    /// The same kinematics (IK settings, limits) computing with `chain`, a corrected copy of
+    /// [`Kinematics::chain`]: its FK and its IK (the corrected-chain IK). `None` (the
+    /// default) when these kinematics cannot be corrected.
+    fn with_chain(&self, chain: Chain) -> Option<Self>
+    where
+        Self: Sized,
+    {
+        let _ = chain;
         None
     }
 }

@@ -70,7 +70,8 @@ pub struct MoveReport {
     pub samples: [usize; 2],
     /// The final target estimate.
     pub target: TargetEstimate,
-    /// Where the nominal kinematics put the tool at the final joints (world, m).
+    /// Where the loop's kinematics (corrected when calibrated so) put the tool at the final
+    /// joints (world, m).
     pub tool_m: Vector3<f64>,
     /// The final estimate minus the first one (m): how far the refits moved the target.
     pub target_change_m: f64,
@@ -122,7 +123,7 @@ where
     planner.validate()?;
     let axis = hips.settings.tool_axis;
     let goal = hips
-        .kinematics
+        .active_kinematics()
         .inverse(&estimate.point, axis.as_ref(), &start)?;
     let lower = hips.kinematics.lower_limits_rad();
     let moves = planner.moves(&start, &goal, lower.as_deref())?.len();
@@ -138,7 +139,10 @@ where
             let standoff = planner.standoff(estimate.frame.as_ref())?;
             let s = planner.start(&estimate.point, &standoff);
             (
-                Some(hips.kinematics.inverse(&s, axis.as_ref(), &start)?),
+                Some(
+                    hips.active_kinematics()
+                        .inverse(&s, axis.as_ref(), &start)?,
+                ),
                 planner.steps,
             )
         }
@@ -168,7 +172,7 @@ where
     A: Arm,
     C: StereoCamera,
     T: FiducialTracker,
-    K: Kinematics,
+    K: Kinematics + Clone + 'static,
 {
     let timeout = hips.settings.move_timeout;
     let (final_joints, moves, steps, stopped_early, samples, estimate, step_log, predicted) =
@@ -190,10 +194,10 @@ where
                             source: Box::new(e),
                         })?;
                 }
-                let predicted = match hips.fits() {
+                let predicted = match hips.calibration_fits() {
                     Some(f) => Some(predict_target_uncertainty(
                         &plan.target.point,
-                        [&f[0], &f[1]],
+                        f,
                         target_pixel_sigma_px,
                     )?),
                     None => None,
@@ -235,7 +239,7 @@ where
                 )
             }
         };
-    let tool_m = hips.kinematics.fiducial_position(&final_joints)?;
+    let tool_m = hips.active_kinematics().fiducial_position(&final_joints)?;
     let joint_change_rad = plan
         .start_joints_rad
         .iter()

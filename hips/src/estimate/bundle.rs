@@ -18,8 +18,10 @@ use nalgebra::{storage::Owned, DMatrix, DVector, Dyn, Vector2};
 
 use crate::camera::{CameraModel, ModelParams, ParamSpec};
 use crate::error::{HipsError, Result};
+use crate::estimate::corrections::{Corrections, DroppedCorrection};
+use crate::estimate::observation::Observation;
 use crate::estimate::problem::LmSettings;
-use crate::hips_loop::Observation;
+use crate::estimate::static_fit::FitResult;
 use crate::kinematics::{Chain, Perturbation};
 
 /// Which kinematic parameters (indices into `Chain::param_names()`) the bundle fit corrects.
@@ -44,6 +46,17 @@ pub struct BundleOptions {
     pub rank_tolerance: f64,
     /// LM stopping rules.
     pub lm: LmSettings,
+}
+
+impl BundleOptions {
+    /// The default options with the candidates of `corrections` for `chain`, tried in that
+    /// order (those that add no rank are dropped). Errors naming an unknown parameter.
+    pub fn with_corrections(chain: &Chain, corrections: &Corrections) -> Result<Self> {
+        Ok(Self {
+            kinematics: KinematicSelection::Candidates(corrections.candidates(chain)?),
+            ..Self::default()
+        })
+    }
 }
 
 impl Default for BundleOptions {
@@ -78,6 +91,12 @@ pub struct BundleResult {
     pub kinematic_sigmas: Vec<f64>,
     /// Condition number of the column-scaled Jacobian at the optimum.
     pub condition_number: f64,
+    /// Corrections asked for but not estimated, with the reason.
+    pub dropped: Vec<DroppedCorrection>,
+    /// Each camera's part of the fit as a [`FitResult`]: its model, its marginal block of the
+    /// joint covariance (cameras and corrections together), its residuals in observation
+    /// order (observations it saw). What [`crate::uncertainty`] predicts from.
+    pub fits: [FitResult; 2],
 }
 
 struct BundleProblem<'a> {
@@ -236,29 +255,27 @@ fn scaled_svd(j: &DMatrix<f64>) -> (f64, f64, DVector<f64>) {
     (smin, smax, dir)
 }
 
+fn check_observations(chain: &Chain, observations: &[Observation]) -> Result<()> {
+    for (i, o) in observations.iter().enumerate() {
+        chain.check_joint_vector(&o.joints, &format!("observation {i} joints"))?;
+        o.validate(i)?;
+    }
+    Ok(())
+}
+
 /// Joint fit of both cameras and the identifiable kinematic corrections to stereo
 /// observations (joints read back, fiducial pixels per camera), starting from `start` models
-/// and the nominal `chain`. Errors: non-finite data, fewer residuals than parameters, a
-/// rank-deficient explicit selection ([`HipsError::DegenerateData`]).
+/// and the nominal `chain` (corrections at zero). Candidates that add no rank are dropped
+/// (listed with the reason in [`BundleResult::dropped`]). Errors: non-finite data, fewer
+/// residuals than parameters, a rank-deficient explicit selection
+/// ([`HipsError::DegenerateData`]).
 pub fn bundle_fit(
     chain: &Chain,
     observations: &[Observation],
     start: [&CameraModel; 2],
     options: &BundleOptions,
 ) -> Result<BundleResult> {
-    for (i, o) in observations.iter().enumerate() {
-        chain.check_joint_vector(&o.joints, &format!("observation {i} joints"))?;
-        for (k, q) in o.pixels.iter().enumerate() {
-            if let Some(q) = q {
-                if let Some((c, x)) = q.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-                    return Err(HipsError::NotFinite {
-                        what: format!("observation {i} camera {k} pixel[{c}]"),
-                        value: *x,
-                    });
-                }
-            }
-        }
-    }
+    check_observations(chain, observations)?;
     let cams = [
         ModelParams::new(start[0], options.spec)?,
         ModelParams::new(start[1], options.spec)?,
@@ -268,7 +285,7 @@ pub fn bundle_fit(
     let mut x0: Vec<f64> = cams[0].values().iter().copied().collect();
     x0.extend(cams[1].values().iter());
     let n_kin = chain.param_count();
-    let mut problem = BundleProblem {
+    let problem = BundleProblem {
         chain,
         obs: observations,
         cams,
@@ -305,7 +322,11 @@ pub fn bundle_fit(
         });
     }
     let mut kin_idx = Vec::new();
+    let mut dropped = Vec::new();
     for &i in &candidates {
+        if kin_idx.contains(&i) {
+            continue;
+        }
         cols.push(cam_cols + i);
         let (smin, smax, _) = scaled_svd(&j_all.select_columns(&cols));
         if smin > options.rank_tolerance * smax {
@@ -321,8 +342,87 @@ pub fn bundle_fit(
                     ),
                 });
             }
+            dropped.push(DroppedCorrection {
+                name: names[i].clone(),
+                reason: format!(
+                    "not identifiable from these observations with the cameras' parameters \
+                     and the corrections kept before it (scaled singular values {smin:.2e} / \
+                     {smax:.2e} ≤ tolerance {:.0e})",
+                    options.rank_tolerance
+                ),
+            });
         }
     }
+    let zero = DVector::zeros(kin_idx.len());
+    solve(chain, observations, start, kin_idx, &zero, dropped, options)
+}
+
+/// The warm-started refit of the On-Line approach: the kinematic corrections of `previous`
+/// (same selection, their values as the start) and the `start` models (normally
+/// `previous.models`), refitted to `observations` (e.g. the previous ones plus the newest).
+/// No rank selection is repeated; the normal matrix at the optimum must still be regular.
+pub fn bundle_refit(
+    chain: &Chain,
+    observations: &[Observation],
+    start: [&CameraModel; 2],
+    previous: &BundleResult,
+    options: &BundleOptions,
+) -> Result<BundleResult> {
+    check_observations(chain, observations)?;
+    if previous.perturbation.dof() != chain.dof() {
+        return Err(HipsError::JointCount {
+            what: "bundle refit: the previous corrections".into(),
+            expected: chain.dof(),
+            got: previous.perturbation.dof(),
+        });
+    }
+    let full = previous.perturbation.to_vector();
+    let kin0 = DVector::from_iterator(
+        previous.kinematic_indices.len(),
+        previous.kinematic_indices.iter().map(|&i| full[i]),
+    );
+    solve(
+        chain,
+        observations,
+        start,
+        previous.kinematic_indices.clone(),
+        &kin0,
+        previous.dropped.clone(),
+        options,
+    )
+}
+
+/// LM from `start` models and the corrections `kin0` of the parameters `kin_idx`.
+fn solve(
+    chain: &Chain,
+    observations: &[Observation],
+    start: [&CameraModel; 2],
+    kin_idx: Vec<usize>,
+    kin0: &DVector<f64>,
+    dropped: Vec<DroppedCorrection>,
+    options: &BundleOptions,
+) -> Result<BundleResult> {
+    let names = chain.param_names();
+    let cams = [
+        ModelParams::new(start[0], options.spec)?,
+        ModelParams::new(start[1], options.spec)?,
+    ];
+    let n_cam = [cams[0].len(), cams[1].len()];
+    let cam_cols = n_cam[0] + n_cam[1];
+    let mut x0: Vec<f64> = cams[0].values().iter().copied().collect();
+    x0.extend(cams[1].values().iter());
+    x0.extend(kin0.iter());
+    let models = [cams[0].model(), cams[1].model()];
+    let problem = BundleProblem {
+        chain,
+        obs: observations,
+        cams,
+        models,
+        kin_idx: kin_idx.clone(),
+        n_cam,
+        x: DVector::from_vec(x0),
+        valid: true,
+    };
     let n = cam_cols + kin_idx.len();
     let m = problem.rows();
     if m <= n {
@@ -330,8 +430,6 @@ pub fn bundle_fit(
             reason: format!("bundle fit: {m} residuals for {n} parameters"),
         });
     }
-    problem.kin_idx = kin_idx.clone();
-    problem.x = padded(&x0, kin_idx.len());
     let lm = LevenbergMarquardt::new()
         .with_ftol(options.lm.ftol)
         .with_xtol(options.lm.xtol)
@@ -352,22 +450,35 @@ pub fn bundle_fit(
     }
     let x = problem.x.clone();
     problem.apply(&x)?;
-    let (r, j) = problem.evaluate(true)?;
     let pert = problem.perturbation(&x)?;
+    // Re-express the cameras in the parametrisation at the optimum (where a static fit's
+    // covariance lives) before the covariance is taken.
+    let fitted = [problem.models[0].clone(), problem.models[1].clone()];
+    problem.cams = [
+        ModelParams::new(&fitted[0], options.spec)?,
+        ModelParams::new(&fitted[1], options.spec)?,
+    ];
+    let mut xo: Vec<f64> = problem.cams[0].values().iter().copied().collect();
+    xo.extend(problem.cams[1].values().iter());
+    xo.extend(x.rows(cam_cols, kin_idx.len()).iter());
+    problem.x = DVector::from_vec(xo);
+    let (r, j) = problem.evaluate(true)?;
     let corrected = chain.with_perturbation(&pert)?;
-    // Per-camera RMS.
-    let mut sums = [0.0; 2];
-    let mut counts = [0usize; 2];
+    // Per-camera residuals, RMS.
+    let mut residuals: [Vec<Option<Vector2<f64>>>; 2] = [Vec::new(), Vec::new()];
     let mut row = 0;
     for o in observations {
-        for cam in 0..2 {
+        for (cam, res) in residuals.iter_mut().enumerate() {
             if o.pixels[cam].is_some() {
-                sums[cam] += Vector2::new(r[row], r[row + 1]).norm_squared();
-                counts[cam] += 1;
+                res.push(Some(Vector2::new(r[row], r[row + 1])));
                 row += 2;
             }
         }
     }
+    let rms = |v: &[Option<Vector2<f64>>]| {
+        let s: f64 = v.iter().flatten().map(|e| e.norm_squared()).sum();
+        (s / v.len().max(1) as f64).sqrt()
+    };
     let sigma2 = r.norm_squared() / (m - n) as f64;
     let (smin, smax, _) = scaled_svd(&j);
     let jtj = j.transpose() * &j;
@@ -377,118 +488,44 @@ pub fn bundle_fit(
     let kinematic_sigmas = (0..kin_idx.len())
         .map(|k| cov[(cam_cols + k, cam_cols + k)].max(0.0).sqrt())
         .collect();
+    let off = [0, n_cam[0]];
+    let fits: Vec<FitResult> = (0..2)
+        .map(|k| {
+            let used = residuals[k].len();
+            FitResult {
+                model: fitted[k].clone(),
+                spec: options.spec,
+                param_names: problem.cams[k].names(),
+                covariance: cov
+                    .view((off[k], off[k]), (n_cam[k], n_cam[k]))
+                    .into_owned(),
+                sigma_px: sigma2.sqrt(),
+                rms_px: rms(&residuals[k]),
+                residuals_px: residuals[k].clone(),
+                rejected: Vec::new(),
+                robust_weights: vec![1.0; used],
+                condition_number: smax / smin,
+                used,
+                evaluations: report.number_of_evaluations,
+            }
+        })
+        .collect();
+    let rms_px = [fits[0].rms_px, fits[1].rms_px];
     Ok(BundleResult {
-        models: [problem.models[0].clone(), problem.models[1].clone()],
+        models: fitted,
         chain: corrected,
         perturbation: pert,
         kinematic_names: kin_idx.iter().map(|&i| names[i].clone()).collect(),
         kinematic_indices: kin_idx,
-        rms_px: [
-            (sums[0] / counts[0].max(1) as f64).sqrt(),
-            (sums[1] / counts[1].max(1) as f64).sqrt(),
-        ],
+        dropped,
+        rms_px,
         sigma_px: sigma2.sqrt(),
         kinematic_sigmas,
         condition_number: smax / smin,
+        fits: [fits[0].clone(), fits[1].clone()],
     })
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::estimate::{static_fit, FitOptions, Sample};
-    use crate::kinematics::PAPER_ARM_TRUTH_LENGTHS_M;
-    use crate::testutil::{inside, left_truth, right_truth};
-    use rand::Rng;
-    use rand_chacha::rand_core::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
-
-    /// Random paper-arm poses whose true fiducial both true cameras see.
-    fn visible_poses(truth: &Chain, n: usize, seed: u64) -> Vec<Vec<f64>> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let cams = [left_truth(), right_truth()];
-        let mut out = Vec::new();
-        while out.len() < n {
-            let q = vec![
-                rng.gen_range(-0.5..0.5),
-                rng.gen_range(-0.3..0.8),
-                rng.gen_range(-1.2..1.2),
-                rng.gen_range(-1.0..1.0),
-            ];
-            let p = truth.fiducial_position(&q).unwrap();
-            if cams
-                .iter()
-                .all(|m| m.project(&p).map(|x| inside(&x)).unwrap_or(false))
-            {
-                out.push(q);
-            }
-        }
-        out
-    }
-
-    fn observe(truth: &Chain, poses: &[Vec<f64>]) -> Vec<Observation> {
-        let cams = [left_truth(), right_truth()];
-        poses
-            .iter()
-            .map(|q| {
-                let p = truth.fiducial_position(q).unwrap();
-                Observation {
-                    joints: q.clone(),
-                    pixels: [cams[0].project(&p).ok(), cams[1].project(&p).ok()],
-                    misses: [None, None],
-                }
-            })
-            .collect()
-    }
-
-    #[test]
-    fn bundle_fit_explains_link_length_errors_that_static_fit_cannot() {
-        let nominal = Chain::paper_arm();
-        let truth = Chain::paper_arm_with_lengths(PAPER_ARM_TRUTH_LENGTHS_M).unwrap();
-        let obs = observe(&truth, &visible_poses(&truth, 40, 3));
-        let (l, r) = (left_truth(), right_truth());
-        let b = bundle_fit(&nominal, &obs, [&l, &r], &BundleOptions::default()).unwrap();
-        assert!(b.rms_px[0] < 1e-6 && b.rms_px[1] < 1e-6, "{:?}", b.rms_px);
-        // Gauge directions (the base translation and yaw offset) are not estimated.
-        assert!(!b.kinematic_names.iter().any(|n| n == "yaw.origin.x"));
-        assert!(!b.kinematic_names.iter().any(|n| n == "yaw.zero_offset"));
-        assert!(!b.kinematic_names.is_empty());
-        // Held-out poses: corrected chain + fitted models predict the true pixels.
-        let held = observe(&truth, &visible_poses(&truth, 10, 4));
-        for o in &held {
-            let p = b.chain.fiducial_position(&o.joints).unwrap();
-            for k in 0..2 {
-                let q = b.models[k].project(&p).unwrap();
-                assert!((q - o.pixels[k].unwrap()).norm() < 1e-5);
-            }
-        }
-        // The static fit of the same data, on nominal FK, cannot absorb the error.
-        let samples: Vec<Sample> = obs
-            .iter()
-            .map(|o| {
-                Sample::new(
-                    nominal.fiducial_position(&o.joints).unwrap(),
-                    o.pixels[0].unwrap(),
-                )
-            })
-            .collect();
-        let s = static_fit(&samples, Some(&l), &FitOptions::default()).unwrap();
-        assert!(
-            s.rms_px > 100.0 * b.rms_px[0].max(1e-9),
-            "static {} px",
-            s.rms_px
-        );
-        // An explicit, unidentifiable choice is refused with its name.
-        let e = bundle_fit(
-            &nominal,
-            &obs,
-            [&l, &r],
-            &BundleOptions {
-                kinematics: KinematicSelection::Exactly(vec![0]),
-                ..BundleOptions::default()
-            },
-        )
-        .unwrap_err();
-        assert!(e.to_string().contains("yaw.origin.x"), "{e}");
-    }
-}
+#[path = "bundle_tests.rs"]
+mod tests;

@@ -6,9 +6,12 @@
 //! `docs/conventions.md`.
 
 pub mod bundle;
+pub mod corrections;
 pub mod dlt;
+pub mod estimator;
 pub mod model_params;
 pub mod normal_lm;
+pub mod observation;
 pub mod online;
 pub mod problem;
 pub mod robust;
@@ -19,8 +22,11 @@ pub mod weights;
 #[cfg(test)]
 mod fit_tests;
 
-pub use bundle::{bundle_fit, BundleOptions, BundleResult, KinematicSelection};
+pub use bundle::{bundle_fit, bundle_refit, BundleOptions, BundleResult, KinematicSelection};
+pub use corrections::{Corrections, DroppedCorrection};
 pub use dlt::{cahv_from_projection, dlt_cahv, dlt_projection_matrix};
+pub use estimator::{BundleEstimator, CameraEstimator, Estimator, EstimatorKind, Refit};
+pub use observation::Observation;
 pub use online::OnlineEstimator;
 pub use problem::{LmSettings, ParamModel};
 pub use robust::{OutlierRejection, RobustLoss};

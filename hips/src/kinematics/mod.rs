@@ -11,7 +11,8 @@
 //! * [`ik`]: damped least squares with limits; [`ik_options`]: orientation constraints,
 //!   branches, options, the solution.
 //! * [`analytic`]: the paper arm's closed-form IK.
-//! * [`arm_config`]: the `[arm]` TOML table; [`urdf`]: URDF loading.
+//! * [`arm_config`]: the `[arm]` TOML table; [`urdf`]: URDF loading; [`urdf_write`]: writing
+//!   a (corrected) chain as URDF.
 //! * [`presets`]: `Chain::paper_arm()`, `Chain::openmanipulator_x()`.
 
 pub mod analytic;
@@ -24,6 +25,7 @@ pub mod origin;
 pub mod params;
 pub mod presets;
 pub mod urdf;
+pub mod urdf_write;
 
 pub use analytic::{paper_arm_ik, wrap_angle};
 pub use arm_config::{ArmConfig, JointConfig, OriginConfig};
@@ -33,3 +35,4 @@ pub use ik::{Branch, IkOptions, IkSolution, JointSign, OrientationConstraint};
 pub use origin::Origin;
 pub use params::Perturbation;
 pub use presets::{PAPER_ARM_LENGTHS_M, PAPER_ARM_TRUTH_LENGTHS_M};
+pub use urdf_write::{URDF_BASE_LINK, URDF_TIP_LINK};
