@@ -2,6 +2,7 @@
 //! rig file and running the HIPS method on it while recording every sample.
 pub mod fit_report;
 pub mod hardware;
+pub mod kinematics_file;
 pub mod mock_hardware;
 pub mod mock_rig;
 pub mod motion;

@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use hips::camera::{CameraModel, FitSet, ModelFile};
 use hips::chain_kinematics::ChainKinematics;
-use hips::estimate::{FitOptions, TransitionWeights, WeightPolicy};
+use hips::estimate::{Corrections, EstimatorKind, FitOptions, TransitionWeights, WeightPolicy};
 use hips::hips_loop::{LoopSettings, TagCentre};
 use hips::kinematics::{Chain, IkOptions};
 use hips::planner::{ApproachDirection, PlannerSettings};
@@ -16,19 +16,47 @@ use nalgebra::Vector3;
 
 use crate::rig::{LoadedRig, Rig};
 
-/// The transition weight policy named by `[hips] weight_policy`.
+/// The transition weight policy named by `[hips] weight_policy`: `linear` (the paper),
+/// `constant`, `exponential`, or `TransitionWeights` text (`linear:S`, `const:W`, `exp:G`,
+/// `last:K:W`), the same the study runs.
 pub fn weight_policy(name: &str) -> Result<WeightPolicy> {
     let transition = match name {
         "linear" => TransitionWeights::Linear { scale: 1.0 },
         "constant" => TransitionWeights::Constant { weight: 1.0 },
         "exponential" => TransitionWeights::Exponential { growth: 1.2 },
-        other => bail!("hips.weight_policy '{other}': expected linear, constant or exponential"),
+        other => other.parse::<TransitionWeights>().with_context(|| {
+            format!("hips.weight_policy '{other}': expected linear, constant, exponential or weights text")
+        })?,
     };
     Ok(WeightPolicy {
         preplan: 1.0,
         transition,
     })
 }
+
+/// The estimator named by `[hips] estimator` (or `--estimator`): `bundle` or `camera`.
+pub fn estimator(name: &str) -> Result<EstimatorKind> {
+    name.parse::<EstimatorKind>()
+        .with_context(|| format!("estimator '{name}'"))
+}
+
+/// The corrected kinematics a calibration wrote (`DIR/kinematics.urdf`), if the folder has
+/// one: the nominal chain's fiducial, tool and `down`, the nominal IK settings.
+pub fn calibrated_kinematics(
+    nominal: &ChainKinematics,
+    dir: &std::path::Path,
+) -> Result<Option<ChainKinematics>> {
+    let path = dir.join(KINEMATICS_FILE);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let chain = Chain::from_calibration_urdf(&path, &nominal.chain)
+        .with_context(|| format!("reading {}", path.display()))?;
+    Ok(Some(ChainKinematics::new(chain, nominal.ik.clone())))
+}
+
+/// The corrected kinematics file of a calibration folder.
+pub const KINEMATICS_FILE: &str = "kinematics.urdf";
 
 /// The fit set named by `[hips] fit` (or `--fit`).
 pub fn fit_set(name: &str) -> Result<FitSet> {
@@ -114,5 +142,10 @@ pub fn loop_settings(rig: &Rig, kinematics: &ChainKinematics) -> Result<LoopSett
             "detector" => TagCentre::Detector,
             _ => TagCentre::UndistortedCorners,
         },
+        estimator: estimator(&h.estimator)?,
+        corrections: h
+            .corrections
+            .parse::<Corrections>()
+            .context("hips.corrections")?,
     })
 }

@@ -5,7 +5,9 @@
 //!
 //! Run folder: `plan.json` (the poses, so `--resume` continues with the same list),
 //! `samples.jsonl` (one record per pose), `left.cahvor`/`right.cahvor`, `report.json`,
-//! `report.txt`, `residuals-left.png`/`residuals-right.png`.
+//! `report.txt`, `residuals-left.png`/`residuals-right.png`, and `kinematics.urdf` (the nominal
+//! chain with the bundle fit's kinematic corrections, fitted with both cameras to the same
+//! samples; loadable by ROS tools and by `hips move --models`).
 //!
 //! Ctrl-C finishes the current move and observation, records it, stops the arm, and exits
 //! non-zero saying how to resume. Before the first motion of a real arm the planned motion is
@@ -27,6 +29,8 @@ use serde_json::json;
 
 use crate::app::fit_report::{image_size, write_fit_report, COVERAGE_GRID, SIDES};
 use crate::app::hardware::{open_rig, OpenOptions, RigCameras, RigHardware};
+use crate::app::kinematics_file::write_corrected_kinematics;
+use crate::app::rig_settings::KINEMATICS_FILE;
 use crate::app::mock_rig::default_mock_rig;
 use crate::app::plan::{make_plan, plan_settings, Plan, PLAN_FILE};
 use crate::app::session::{recording_observer, RecordState};
@@ -327,15 +331,26 @@ pub fn run(args: Args) -> Result<()> {
     }
     let fits = hips_loop.static_fit().context("the Static fit")?;
     let samples = hips_loop.samples_of(hips_loop.preplan())?;
+    // The bundle fit of the same samples: the corrected kinematics a later `hips move
+    // --models DIR` uses (for both its Static and On-Line moves).
+    let (bundle_doc, bundle_text) = match hips_loop.bundle_fit() {
+        Ok(b) => write_corrected_kinematics(&dir, b, "hips calibrate")?,
+        Err(e) => (
+            json!({"error": e.to_string()}),
+            format!("  bundle fit: not done ({e}); no {KINEMATICS_FILE} written\n"),
+        ),
+    };
     let extra = json!({
         "command": "calibrate",
         "rig": rig.name,
         "run_dir": dir.display().to_string(),
         "preplan_poses": plan.poses_rad.len(),
         "fit": rig.hips.fit,
+        "bundle": bundle_doc,
     });
-    let (doc, text) =
+    let (doc, mut text) =
         write_fit_report(&dir, "hips calibrate: Static HIPS", &fits, &samples, extra)?;
+    text.push_str(&bundle_text);
     if let Some(p) = &args.json {
         std::fs::write(p, serde_json::to_string_pretty(&doc)?)
             .with_context(|| format!("writing {}", p.display()))?;

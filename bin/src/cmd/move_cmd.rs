@@ -17,6 +17,7 @@ use vision::apriltag::AprilTagConfig;
 
 use crate::app::hardware::{open_rig, OpenOptions};
 use crate::app::mock_rig::rig_or_default;
+use crate::app::rig_settings::{calibrated_kinematics, estimator, KINEMATICS_FILE};
 use crate::app::motion::{
     board_cues, capture_pair, confirm_motion, describe, load_models, natural_feature,
     parse_offset_mm, parse_pixel, parse_stereo_pixel,
@@ -29,13 +30,18 @@ pub struct Args {
     /// Rig file (default: the built-in mock rig, rigs/mock.toml).
     #[arg(long)]
     pub rig: Option<PathBuf>,
-    /// Folder of the calibration (`hips calibrate --out`): left/right models and, for On-Line
-    /// moves, the dataset `samples.jsonl`.
+    /// Folder of the calibration (`hips calibrate --out`): left/right models, the corrected
+    /// kinematics `kinematics.urdf` (used when present) and, for On-Line moves, the dataset
+    /// `samples.jsonl`.
     #[arg(long)]
     pub models: PathBuf,
     /// One IK move with the Static models instead of the On-Line approach.
     #[arg(long = "static")]
     pub static_only: bool,
+    /// On-Line estimator: bundle (cameras + kinematic corrections) or camera (the paper's
+    /// eq. 2); default: the rig's hips.estimator.
+    #[arg(long)]
+    pub estimator: Option<String>,
     /// Target pixels `lx,ly,rx,ry` (px).
     #[arg(long, allow_negative_numbers = true)]
     pub pixel: Option<String>,
@@ -100,9 +106,19 @@ pub fn run(args: Args) -> Result<()> {
     let sigma = args
         .target_sigma_px
         .unwrap_or(loaded.rig.hips.pixel_sigma_px);
-    let (hips, truth) = hw.into_loop();
+    let (mut hips, truth) = hw.into_loop();
+    if let Some(name) = &args.estimator {
+        hips.settings.estimator = estimator(name).context("--estimator")?;
+    }
     let models = load_models(&args.models)?;
     let mut hips = hips.with_nominal_models(models.clone());
+    if let Some(k) = calibrated_kinematics(&hips.kinematics, &args.models)? {
+        println!(
+            "  kinematics: {} (corrected by the calibration)",
+            args.models.join(KINEMATICS_FILE).display()
+        );
+        hips = hips.with_corrected_kinematics(k);
+    }
     let mode = if args.static_only {
         MoveMode::Static
     } else {

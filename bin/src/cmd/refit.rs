@@ -7,13 +7,17 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args as ClapArgs;
 use hips::dataset::{read_dataset, Phase};
-use hips::estimate::{static_fit, FitOptions, OutlierRejection, RobustLoss, Sample};
+use hips::estimate::{
+    bundle_fit, static_fit, BundleOptions, Corrections, FitOptions, Observation,
+    OutlierRejection, RobustLoss, Sample,
+};
 use hips::planner::Kinematics;
 use nalgebra::Vector2;
 use serde_json::json;
 
 use super::calibrate::{rig_of_run, DATASET_FILE};
 use crate::app::fit_report::write_fit_report;
+use crate::app::kinematics_file::write_corrected_kinematics;
 use crate::app::plan::{Plan, PLAN_FILE};
 use crate::app::rig_settings::{fit_set, nominal_kinematics, nominal_models};
 
@@ -23,7 +27,9 @@ pub struct Args {
     /// The run folder holding `samples.jsonl` (and `plan.json`, naming the rig).
     #[arg(long)]
     pub data: PathBuf,
-    /// What is fitted: all, extrinsics or linear (default: the rig's hips.fit).
+    /// What is fitted: all, extrinsics or linear (each camera alone, eq. 1), or bundle (both
+    /// cameras and the rig's hips.corrections together; also writes kinematics.urdf)
+    /// (default: the rig's hips.fit).
     #[arg(long)]
     pub fit: Option<String>,
     /// Loss on the residuals: squared (the paper), huber:K or cauchy:K (K in px).
@@ -84,7 +90,12 @@ pub fn run(args: Args) -> Result<()> {
     let kinematics = nominal_kinematics(&loaded)?;
     let nominal = nominal_models(&loaded)?;
     let fit_name = args.fit.clone().unwrap_or_else(|| rig.hips.fit.clone());
-    let mut options = FitOptions::default().with_fit_set(fit_set(&fit_name)?);
+    let bundle = fit_name == "bundle";
+    let mut options = if bundle {
+        FitOptions::default().with_fit_set(fit_set(&rig.hips.fit)?)
+    } else {
+        FitOptions::default().with_fit_set(fit_set(&fit_name)?)
+    };
     options.loss = parse_loss(&args.robust)?;
     if let Some(k) = args.reject {
         if !(k.is_finite() && k > 0.0) {
@@ -98,6 +109,7 @@ pub fn run(args: Args) -> Result<()> {
     let path = args.data.join(DATASET_FILE);
     let records = read_dataset(&path)?;
     let mut samples: [Vec<Sample>; 2] = [Vec::new(), Vec::new()];
+    let mut observations = Vec::new();
     let mut used = 0;
     for r in &records {
         let wanted = match r.phase {
@@ -112,6 +124,12 @@ pub fn run(args: Args) -> Result<()> {
             .fiducial_position(&r.joints_rad)
             .with_context(|| format!("{}: record {}", path.display(), r.index))?;
         used += 1;
+        let px = |p: Option<[f64; 2]>| p.map(|p| Vector2::new(p[0], p[1]));
+        observations.push(Observation {
+            joints: r.joints_rad.clone(),
+            pixels: [px(r.left_px), px(r.right_px)],
+            misses: [None, None],
+        });
         for (k, px) in [r.left_px, r.right_px].into_iter().enumerate() {
             if let Some(q) = px {
                 samples[k].push(Sample::new(p, Vector2::new(q[0], q[1])));
@@ -127,9 +145,40 @@ pub fn run(args: Args) -> Result<()> {
             )
         })
     };
-    let fits = [fit(0)?, fit(1)?];
+    let mut fits = [fit(0)?, fit(1)?];
     let out = args.out.clone().unwrap_or_else(|| args.data.join("refit"));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let mut bundle_text = String::new();
+    let mut bundle_doc = serde_json::Value::Null;
+    if bundle {
+        if args.robust != "squared" || args.reject.is_some() {
+            bail!("--fit bundle: the bundle fit has a squared loss and no rejection");
+        }
+        let corrections: Corrections = rig.hips.corrections.parse()?;
+        let mut bo = BundleOptions::with_corrections(&kinematics.chain, &corrections)?;
+        bo.spec = options.spec;
+        let b = bundle_fit(
+            &kinematics.chain,
+            &observations,
+            [&fits[0].model, &fits[1].model],
+            &bo,
+        )
+        .with_context(|| format!("bundle fit of {}", path.display()))?;
+        // The samples of the report: the corrected chain's FK, the same pixels.
+        for s in samples.iter_mut() {
+            s.clear();
+        }
+        for o in &observations {
+            let p = b.chain.fiducial_position(&o.joints)?;
+            for (k, q) in o.pixels.iter().enumerate() {
+                if let Some(q) = q {
+                    samples[k].push(Sample::new(p, *q));
+                }
+            }
+        }
+        (bundle_doc, bundle_text) = write_corrected_kinematics(&out, &b, "hips refit --fit bundle")?;
+        fits = b.fits.clone();
+    }
     let extra = json!({
         "command": "refit",
         "rig": rig.name,
@@ -138,9 +187,11 @@ pub fn run(args: Args) -> Result<()> {
         "fit": fit_name,
         "robust": args.robust,
         "reject_k": args.reject,
+        "bundle": bundle_doc,
     });
     let what = format!("hips refit ({fit_name}, {})", args.robust);
-    let (doc, text) = write_fit_report(&out, &what, &fits, &samples, extra)?;
+    let (doc, mut text) = write_fit_report(&out, &what, &fits, &samples, extra)?;
+    text.push_str(&bundle_text);
     if let Some(p) = &args.json {
         write_json(p, &doc)?;
     }

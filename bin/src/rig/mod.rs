@@ -252,8 +252,17 @@ pub struct HipsSection {
     pub transition_steps: usize,
     /// Start of the approach, from the target along the approach direction (mm).
     pub approach_distance_mm: f64,
-    /// Weight policy of transition samples: `linear` (paper), `constant`, `exponential`.
+    /// Weight policy of transition samples for the camera estimator: `linear` (the paper,
+    /// W_j = j), `constant`, `exponential`, or any weighting the study runs, as
+    /// `TransitionWeights` text (`linear:S`, `const:W`, `exp:G`, `last:K:W`).
     pub weight_policy: String,
+    /// The On-Line estimator of `hips move`: `bundle` (cameras and kinematic corrections
+    /// together; the default, the better of the two in the study) or `camera` (the paper's
+    /// eq. 2).
+    pub estimator: String,
+    /// Kinematic corrections the bundle fit may estimate: `lengths+offsets` (default),
+    /// `all`, `none`, or parameter names (`elbow.origin.x,wrist.zero_offset`).
+    pub corrections: String,
     /// What is fitted: `all`, `extrinsics`, `linear`.
     pub fit: String,
     /// Pixel noise assumed for predictions (px).
@@ -276,6 +285,8 @@ impl Default for HipsSection {
             transition_steps: 20,
             approach_distance_mm: 100.0,
             weight_policy: "linear".into(),
+            estimator: "bundle".into(),
+            corrections: "lengths+offsets".into(),
             fit: "all".into(),
             pixel_sigma_px: 0.5,
             max_joint_step_deg: 10.0,

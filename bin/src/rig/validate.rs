@@ -215,11 +215,26 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
         0.0,
         1000.0,
     )?;
-    c.one_of(
-        "hips.weight_policy",
-        &h.weight_policy,
-        &["linear", "constant", "exponential"],
-    )?;
+    if !["linear", "constant", "exponential"].contains(&h.weight_policy.as_str()) {
+        if let Err(e) = h.weight_policy.parse::<hips::estimate::TransitionWeights>() {
+            return Err(c.err(
+                "hips.weight_policy",
+                format!("{:?}", h.weight_policy),
+                &format!(
+                    "allowed: linear, constant, exponential, or linear:S, const:W, exp:G, \
+                     last:K:W ({e})"
+                ),
+            ));
+        }
+    }
+    c.one_of("hips.estimator", &h.estimator, &["bundle", "camera"])?;
+    if let Err(e) = h.corrections.parse::<hips::estimate::Corrections>() {
+        return Err(c.err(
+            "hips.corrections",
+            format!("{:?}", h.corrections),
+            &e.to_string(),
+        ));
+    }
     c.one_of("hips.fit", &h.fit, &["all", "extrinsics", "linear"])?;
     c.range("hips.pixel_sigma_px", h.pixel_sigma_px, 0.001, 100.0)?;
     c.range("hips.max_joint_step_deg", h.max_joint_step_deg, 0.01, 180.0)?;

@@ -179,6 +179,7 @@ impl FiducialTracker for FaultyTracker {
 
 /// The nominal kinematics the loop runs on: the nominal paper arm, IK at the study's tool
 /// pitch, elbow up, refused outside [`LIMITS_RAD`].
+#[derive(Clone)]
 struct NominalArm {
     setup: StudySetup,
 }
