@@ -103,6 +103,7 @@ fn calibrate_resume_and_refit_on_the_mock_rig() {
         "report.txt",
         "residuals-left.png",
         "residuals-right.png",
+        "kinematics.urdf",
     ] {
         assert!(run.join(f).is_file(), "{f} missing");
     }
@@ -118,6 +119,19 @@ fn calibrate_resume_and_refit_on_the_mock_rig() {
     let cells = doc["left"]["coverage_cells"].as_f64().unwrap();
     assert!(cells > 0.1 && cells <= 1.0, "coverage {cells}");
     assert!(doc["left"]["condition_number"].as_f64().unwrap() > 1.0);
+    // The bundle fit of the same samples explains the link-length error the static fit
+    // cannot (measured 1.08 px against 1.90 px with 16 poses), its corrections listed.
+    let bundle_rms = doc["bundle"]["rms_px"][0].as_f64().unwrap();
+    assert!(
+        bundle_rms < 0.75 * rms,
+        "bundle {bundle_rms} px vs static {rms} px"
+    );
+    assert!(!doc["bundle"]["corrections"].as_array().unwrap().is_empty());
+    let urdf = std::fs::read_to_string(run.join("kinematics.urdf")).unwrap();
+    assert!(
+        urdf.contains("<robot") && urdf.contains("hips_flange"),
+        "{urdf}"
+    );
 
     // Refit offline with other settings.
     let out = hips(&[
@@ -140,6 +154,30 @@ fn calibrate_resume_and_refit_on_the_mock_rig() {
     assert_eq!(refit["fit"], "extrinsics");
     assert!(refit["rms_px"][0].as_f64().unwrap().is_finite());
     ModelFile::read(run.join("refit/right.cahvor")).unwrap();
+    // The bundle refit writes the corrected kinematics beside the models.
+    let out = hips(&[
+        "refit",
+        "--data",
+        s(&run),
+        "--fit",
+        "bundle",
+        "--out",
+        s(&dir.join("rb")),
+    ]);
+    assert!(
+        out.status.success(),
+        "refit --fit bundle failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.join("rb/kinematics.urdf").is_file());
+    let rb: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("rb/report.json")).unwrap())
+            .unwrap();
+    assert!(
+        rb["rms_px"][0].as_f64().unwrap() < 0.75 * rms,
+        "{}",
+        rb["rms_px"]
+    );
     let bad = hips(&["refit", "--data", s(&run), "--robust", "tukey"]);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("huber:K"));
@@ -257,7 +295,7 @@ fn move_puts_the_tool_on_a_pixel_target_static_and_online() {
         })
         .collect();
     let pixel = format!("{},{},{},{}", q[0], q[1], q[2], q[3]);
-    for mode in ["--static", ""] {
+    for mode in ["--static", "", "--estimator=camera"] {
         let json = dir.join(format!("move{mode}.json"));
         let mut args = vec![
             "move",
@@ -281,6 +319,7 @@ fn move_puts_the_tool_on_a_pixel_target_static_and_online() {
             String::from_utf8_lossy(&out.stderr)
         );
         assert!(stdout.contains("predicted precision"), "{stdout}");
+        assert!(stdout.contains("corrected by the calibration"), "{stdout}");
         let doc: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
         let r = &doc["report"];

@@ -11,7 +11,11 @@ use serde_json::{json, Value};
 use super::rig_settings::KINEMATICS_FILE;
 
 /// Write `bundle.chain` to `dir/kinematics.urdf`; returns the report's JSON and text parts.
-pub fn write_corrected_kinematics(dir: &Path, bundle: &BundleResult, what: &str) -> Result<(Value, String)> {
+pub fn write_corrected_kinematics(
+    dir: &Path,
+    bundle: &BundleResult,
+    what: &str,
+) -> Result<(Value, String)> {
     let path = dir.join(KINEMATICS_FILE);
     let names = &bundle.kinematic_names;
     let full = bundle.perturbation.to_vector();

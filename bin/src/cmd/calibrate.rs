@@ -30,9 +30,9 @@ use serde_json::json;
 use crate::app::fit_report::{image_size, write_fit_report, COVERAGE_GRID, SIDES};
 use crate::app::hardware::{open_rig, OpenOptions, RigCameras, RigHardware};
 use crate::app::kinematics_file::write_corrected_kinematics;
-use crate::app::rig_settings::KINEMATICS_FILE;
 use crate::app::mock_rig::default_mock_rig;
 use crate::app::plan::{make_plan, plan_settings, Plan, PLAN_FILE};
+use crate::app::rig_settings::KINEMATICS_FILE;
 use crate::app::session::{recording_observer, RecordState};
 use crate::rig::{self, LoadedRig};
 

@@ -17,11 +17,11 @@ use vision::apriltag::AprilTagConfig;
 
 use crate::app::hardware::{open_rig, OpenOptions};
 use crate::app::mock_rig::rig_or_default;
-use crate::app::rig_settings::{calibrated_kinematics, estimator, KINEMATICS_FILE};
 use crate::app::motion::{
     board_cues, capture_pair, confirm_motion, describe, load_models, natural_feature,
     parse_offset_mm, parse_pixel, parse_stereo_pixel,
 };
+use crate::app::rig_settings::{calibrated_kinematics, estimator, KINEMATICS_FILE};
 use crate::rig::LoadedRig;
 
 /// Move the tool onto a target seen by the cameras.

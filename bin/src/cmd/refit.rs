@@ -8,8 +8,8 @@ use anyhow::{bail, Context, Result};
 use clap::Args as ClapArgs;
 use hips::dataset::{read_dataset, Phase};
 use hips::estimate::{
-    bundle_fit, static_fit, BundleOptions, Corrections, FitOptions, Observation,
-    OutlierRejection, RobustLoss, Sample,
+    bundle_fit, static_fit, BundleOptions, Corrections, FitOptions, Observation, OutlierRejection,
+    RobustLoss, Sample,
 };
 use hips::planner::Kinematics;
 use nalgebra::Vector2;
@@ -176,7 +176,8 @@ pub fn run(args: Args) -> Result<()> {
                 }
             }
         }
-        (bundle_doc, bundle_text) = write_corrected_kinematics(&out, &b, "hips refit --fit bundle")?;
+        (bundle_doc, bundle_text) =
+            write_corrected_kinematics(&out, &b, "hips refit --fit bundle")?;
         fits = b.fits.clone();
     }
     let extra = json!({
