@@ -39,7 +39,7 @@ fn two_noise_free_targets_write_the_documented_json() {
     assert_eq!(doc["targets"], 2);
     let m = &doc["methods"];
     let mean = |k: &str| m[k]["mean_mm"].as_f64().unwrap_or(f64::NAN);
-    for k in ["standard", "static", "online", "online_linear2"] {
+    for k in ["standard", "static_paper", "online_paper", "online_linear2"] {
         assert_eq!(
             m[k]["errors_mm"].as_array().map(|a| a.len()),
             Some(2),
@@ -50,12 +50,16 @@ fn two_noise_free_targets_write_the_documented_json() {
     // Noise-free, the paper's ordering holds target by target.
     assert!(mean("standard") > 10.0, "standard {}", mean("standard"));
     assert!(
-        mean("online") < mean("static"),
+        mean("online_paper") < mean("static_paper"),
         "{} vs {}",
-        mean("online"),
-        mean("static")
+        mean("online_paper"),
+        mean("static_paper")
     );
-    assert!(mean("online") < 1.5, "online {}", mean("online"));
+    assert!(
+        mean("online_paper") < 1.5,
+        "online_paper {}",
+        mean("online_paper")
+    );
     let table = String::from_utf8_lossy(&out.stdout);
     assert!(table.contains("online_linear2"), "{table}");
 }

@@ -10,8 +10,8 @@ use serde_json::{json, Map, Value};
 fn paper_value(method: &str) -> Option<(f64, f64)> {
     match method {
         "standard" => Some((16.5, 1.72)),
-        "static" => Some((6.39, 9.30)),
-        "online" => Some((1.30, 0.80)),
+        "static_paper" => Some((6.39, 9.30)),
+        "online_paper" => Some((1.30, 0.80)),
         _ => None,
     }
 }

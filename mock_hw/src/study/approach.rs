@@ -2,12 +2,14 @@
 //! On-Line approach, with the paper's camera refits (eq. 2) or with the bundle fit.
 
 use hips::camera::CameraModel;
-use hips::estimate::{bundle_fit, FitOptions, OnlineEstimator, Sample, WeightPolicy};
+use hips::estimate::{
+    BundleEstimator, Estimator, FitOptions, OnlineEstimator, Sample, WeightPolicy,
+};
 use hips::hips_loop::Observation;
 use hips::target::triangulate_pixel;
 use nalgebra::Vector3;
 
-use super::nominal::NominalArm;
+use super::nominal::{NominalArm, StudyIk};
 use super::run::{
     move_arm, sample_at, study_ik, FiducialSensor, Sampled, StereoPx, StudyArm, StudyBundle,
 };
@@ -62,9 +64,10 @@ impl MethodContext<'_> {
         Ok(t)
     }
 
-    /// Beyond the paper: On-Line HIPS with the bundle fit. Starts from the preplan's bundle
-    /// (corrected chain + both models); at each of the 20 steps triangulates with the current
-    /// models, solves the corrected chain's IK, samples, and refits the bundle (kinematic
+    /// On-Line HIPS with the bundle estimator the rigs run (`hips::estimate::BundleEstimator`,
+    /// the default of `hips move`): starts from the preplan's bundle (corrected chain + both
+    /// models); at each of the 20 steps triangulates with the current models, solves the
+    /// corrected chain's IK, samples, and refits the bundle warm-started (kinematic
     /// corrections and both cameras, every sample weighted 1) on preplan + transition
     /// observations; ends by placing the tool with the corrected chain.
     pub fn online_bundle(
@@ -75,48 +78,48 @@ impl MethodContext<'_> {
         let setup = self.setup;
         let Some(start) = self.bundle else {
             return Err(MockError::Config(
-                "online_bundle without a preplan bundle fit".into(),
+                "online bundle without a preplan bundle fit".into(),
             ));
         };
-        let mut models = start.models.clone();
-        let mut kin = start.arm.clone();
-        let mut obs = self.preplan_observations.to_vec();
+        let nominal = StudyIk {
+            arm: setup.nominal_arm.clone(),
+            tool_pitch_rad: setup.tool_pitch_rad,
+        };
+        let mut est = BundleEstimator::from_fit(
+            nominal,
+            self.preplan_observations.to_vec(),
+            start.fit.clone(),
+            start.options.clone(),
+        )?;
         let offset = setup.approach_offset();
-        let t0 = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
-        let q0 = study_ik(setup, &kin, &(t0 + offset))?;
+        let models = |e: &BundleEstimator<StudyIk>| e.models().clone();
+        let t0 = triangulate_pixel([&start.models[0], &start.models[1]], self.cue_px)?;
+        let q0 = study_ik(setup, &est.kinematics().arm, &(t0 + offset))?;
         move_arm(setup, arm, &q0)?;
         let m = setup.transition_steps;
         let mut residuals = [Vec::with_capacity(m), Vec::with_capacity(m)];
         let mut missed = 0;
         for j in 1..=m {
-            let t = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
+            let current = models(&est);
+            let t = triangulate_pixel([&current[0], &current[1]], self.cue_px)?;
             let goal = t + offset * (1.0 - j as f64 / m as f64);
-            let q = study_ik(setup, &kin, &goal)?;
-            let s = sample_at(setup, &kin, arm, &mut SensorRef(sensor), &models, &q)?;
+            let q = study_ik(setup, &est.kinematics().arm, &goal)?;
+            let kin = est.kinematics().arm.clone();
+            let s = sample_at(setup, &kin, arm, &mut SensorRef(sensor), &current, &q)?;
             let Some(px) = s.seen else {
                 missed += 1;
                 continue;
             };
             for k in 0..2 {
-                if let Some(pred) = models[k].pixel(&s.point) {
+                if let Some(pred) = current[k].pixel(&s.point) {
                     residuals[k].push((px[k] - pred).norm());
                 }
             }
-            obs.push(Observation {
-                joints: s.reading,
-                pixels: [Some(px[0]), Some(px[1])],
-                misses: [None, None],
-            });
-            let fit = bundle_fit(
-                setup.nominal_arm.chain(),
-                &obs,
-                [&models[0], &models[1]],
-                &start.options,
-            )?;
-            kin = setup.nominal_arm.corrected(fit.chain);
-            models = fit.models;
+            est.add(&Observation::stereo(s.reading, px[0], px[1]))?;
+            est.refit()?;
         }
-        self.place_with(&models, &kin, arm)?;
+        let kin = est.kinematics().arm.clone();
+        self.place_with(&models(&est), &kin, arm)?;
         Ok(MethodRun {
             missed,
             residuals: Some(residuals),

@@ -1,5 +1,5 @@
-//! The methods compared by the study: the paper's three, and improvements under their own
-//! names, all on the same data budget (40 preplan + 20 transition samples).
+//! The methods compared by the study: the paper's three, what a rig runs, and improvements
+//! under their own names, all on the same data budget (40 preplan + 20 transition samples).
 
 use hips::estimate::{FitOptions, TransitionWeights, WeightPolicy};
 
@@ -7,47 +7,57 @@ use super::approach::{MethodContext, MethodRun};
 use super::run::{FiducialSensor, StudyArm};
 use crate::error::MockError;
 
-/// One positioning method.
+/// One positioning method. JSON names: `standard`, `static` (what `hips calibrate` + `hips
+/// move --static` do on a rig), `static_paper` (eq. 1), `online` (what `hips move` does on a
+/// rig by default: the bundle estimator), `online_paper` (eq. 2, W_j = j), and further
+/// variants under their own names.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Method {
     /// Triangulate with the nominal cameras, nominal IK.
     Standard,
-    /// Triangulate with the Static HIPS models (eq. 1), nominal IK.
+    /// A rig's Static move after `hips calibrate`: the preplan's bundle fit (both cameras and
+    /// the kinematic corrections), triangulate with its models, IK of the corrected chain.
     Static,
-    /// On-Line HIPS (eq. 2) with the paper's weights W_j = j, preplan W = 1.
+    /// The paper's Static HIPS: triangulate with the eq. 1 models, nominal IK.
+    StaticPaper,
+    /// A rig's default On-Line move: the bundle estimator (`hips::estimate::BundleEstimator`),
+    /// cameras and kinematic corrections refitted warm at every one of the 20 steps from the
+    /// same 40 + 20 samples, IK with the corrected chain.
     Online,
+    /// The paper's On-Line HIPS (eq. 2) with W_j = j, preplan W = 1.
+    OnlinePaper,
     /// On-Line HIPS (eq. 2) with other transition weights (preplan W = 1), e.g. exponentially
     /// growing W_j = 1.5^(j−1): the newest, closest samples dominate the local fit. Same data
-    /// as `Online`; named `online_` + the weights (`online_exp1.5`, `online_const10`).
+    /// as `OnlinePaper`; named `online_` + the weights (`online_exp1.5`, `online_const10`).
     OnlineWeighted {
         /// The transition weights.
         transition: TransitionWeights,
     },
-    /// Improvement: On-Line HIPS with the joint kinematic + camera ("bundle") fit: link and
-    /// joint-offset corrections estimated together with both cameras from the same 40 + 20
-    /// samples, IK with the corrected chain.
-    OnlineBundle,
 }
 
 impl Method {
     /// The paper's three methods.
     pub fn paper_methods() -> Vec<Method> {
-        vec![Method::Standard, Method::Static, Method::Online]
+        vec![Method::Standard, Method::StaticPaper, Method::OnlinePaper]
     }
 
-    /// The paper's three and every improvement.
+    /// The paper's three, what a rig runs (`static`, `online`) and every improvement.
     pub fn all_methods() -> Vec<Method> {
-        let mut m = Self::paper_methods();
-        m.push(Method::OnlineWeighted {
-            transition: TransitionWeights::Exponential { growth: 1.5 },
-        });
-        m.push(Method::OnlineBundle);
-        m
+        vec![
+            Method::Standard,
+            Method::Static,
+            Method::StaticPaper,
+            Method::Online,
+            Method::OnlinePaper,
+            Method::OnlineWeighted {
+                transition: TransitionWeights::Exponential { growth: 1.5 },
+            },
+        ]
     }
 
     /// Whether the method needs the preplan's bundle fit.
     pub fn uses_bundle(&self) -> bool {
-        matches!(self, Method::OnlineBundle)
+        matches!(self, Method::Online | Method::Static)
     }
 
     /// The report name.
@@ -55,11 +65,12 @@ impl Method {
         match self {
             Method::Standard => "standard".into(),
             Method::Static => "static".into(),
+            Method::StaticPaper => "static_paper".into(),
             Method::Online => "online".into(),
+            Method::OnlinePaper => "online_paper".into(),
             Method::OnlineWeighted { transition } => {
                 format!("online_{}", transition.to_string().replace(':', ""))
             }
-            Method::OnlineBundle => "online_bundle".into(),
         }
     }
 
@@ -70,22 +81,29 @@ impl Method {
         arm: &mut StudyArm,
         sensor: &mut dyn FiducialSensor,
     ) -> Result<MethodRun, MockError> {
+        let placed = MethodRun {
+            missed: 0,
+            residuals: None,
+        };
         match self {
             Method::Standard => {
                 ctx.place(&ctx.setup.nominal_cameras, arm)?;
-                Ok(MethodRun {
-                    missed: 0,
-                    residuals: None,
-                })
+                Ok(placed)
             }
             Method::Static => {
-                ctx.place(ctx.static_models, arm)?;
-                Ok(MethodRun {
-                    missed: 0,
-                    residuals: None,
-                })
+                let Some(b) = ctx.bundle else {
+                    return Err(MockError::Config(
+                        "static without a preplan bundle fit".into(),
+                    ));
+                };
+                ctx.place_with(&b.models, &b.arm, arm)?;
+                Ok(placed)
             }
-            Method::Online => {
+            Method::StaticPaper => {
+                ctx.place(ctx.static_models, arm)?;
+                Ok(placed)
+            }
+            Method::OnlinePaper => {
                 ctx.online(arm, sensor, WeightPolicy::paper(), &FitOptions::default())
             }
             Method::OnlineWeighted { transition } => {
@@ -95,7 +113,7 @@ impl Method {
                 };
                 ctx.online(arm, sensor, policy, &FitOptions::default())
             }
-            Method::OnlineBundle => ctx.online_bundle(arm, sensor),
+            Method::Online => ctx.online_bundle(arm, sensor),
         }
     }
 }

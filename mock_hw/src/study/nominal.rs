@@ -163,6 +163,60 @@ impl StudyKinematics for PaperArm {
     }
 }
 
+/// The study's nominal arm as `hips` kinematics ([`hips::planner::Kinematics`]): FK by the
+/// chain, IK by [`NominalArm::ik`] at the study's tool pitch on the elbow-up branch, and a
+/// chain that can be corrected — what the bundle estimator (`hips::estimate::BundleEstimator`)
+/// needs to move with the corrected chain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StudyIk {
+    /// The arm (nominal or corrected).
+    pub arm: NominalArm,
+    /// Tool pitch of every IK solution (rad below horizontal).
+    pub tool_pitch_rad: f64,
+}
+
+impl hips::planner::Kinematics for StudyIk {
+    fn dof(&self) -> usize {
+        self.arm.chain.dof()
+    }
+
+    fn fiducial_position(&self, q: &[f64]) -> hips::Result<Vector3<f64>> {
+        self.arm.chain.fiducial_position(q)
+    }
+
+    fn inverse(
+        &self,
+        target_m: &Vector3<f64>,
+        _tool_axis: Option<&Vector3<f64>>,
+        _seed: &[f64],
+    ) -> hips::Result<Vec<f64>> {
+        match self.arm.ik(target_m, self.tool_pitch_rad, true) {
+            Ok(q) => Ok(q.to_vec()),
+            Err(MockError::Hips(e)) => Err(e),
+            Err(e) => Err(hips::HipsError::Unreachable {
+                target_m: [target_m[0], target_m[1], target_m[2]],
+                distance_m: f64::NAN,
+                reason: e.to_string(),
+            }),
+        }
+    }
+
+    fn lower_limits_rad(&self) -> Option<Vec<f64>> {
+        Some(self.arm.limits_rad().iter().map(|l| l.0).collect())
+    }
+
+    fn chain(&self) -> Option<&Chain> {
+        Some(&self.arm.chain)
+    }
+
+    fn with_chain(&self, chain: Chain) -> Option<Self> {
+        Some(Self {
+            arm: self.arm.corrected(chain),
+            tool_pitch_rad: self.tool_pitch_rad,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

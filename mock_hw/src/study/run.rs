@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use hips::camera::CameraModel;
 use hips::estimate::{
-    bundle_fit, static_fit, BundleOptions, FitOptions, KinematicSelection, Sample,
+    bundle_fit, static_fit, BundleOptions, BundleResult, Corrections, FitOptions, Sample,
 };
 use hips::hardware::Arm;
 use hips::hips_loop::Observation;
@@ -480,45 +480,28 @@ pub struct StudyBundle {
     pub kinematic_names: Vec<String>,
     /// The options used (reused by the on-line refits).
     pub options: BundleOptions,
+    /// The whole fit (the warm start of the on-line bundle estimator).
+    pub fit: BundleResult,
 }
 
-/// Bundle fit of the preplan observations, from the Static HIPS models and the nominal chain.
+/// Bundle fit of the preplan observations, from the Static HIPS models and the nominal chain,
+/// with the corrections a rig's calibration estimates (`hips::estimate::Corrections`'s
+/// default: link lengths and joint zero offsets; those the cameras' freedom absorbs are
+/// dropped by the fit's rank test). What `hips calibrate` does (`HipsLoop::bundle_fit`).
 pub fn preplan_bundle(
     setup: &StudySetup,
     observations: &[Observation],
     start: &[CameraModel; 2],
 ) -> Result<StudyBundle, MockError> {
-    // The corrections a kinematic calibration estimates: link lengths (the x of each pitch
-    // link's origin and of the tip) and the pitch joints' zero offsets; those the cameras'
-    // freedom absorbs are dropped by the fit's rank test.
-    let names = setup.nominal_arm.chain().param_names();
-    let wanted = [
-        "elbow.origin.x",
-        "wrist.origin.x",
-        "tip.origin.x",
-        "shoulder.zero_offset",
-        "elbow.zero_offset",
-        "wrist.zero_offset",
-    ];
-    let candidates: Vec<usize> = wanted
-        .iter()
-        .filter_map(|w| names.iter().position(|n| n == w))
-        .collect();
-    let options = BundleOptions {
-        kinematics: KinematicSelection::Candidates(candidates),
-        ..BundleOptions::default()
-    };
-    let fit = bundle_fit(
-        setup.nominal_arm.chain(),
-        observations,
-        [&start[0], &start[1]],
-        &options,
-    )?;
+    let chain = setup.nominal_arm.chain();
+    let options = BundleOptions::with_corrections(chain, &Corrections::default())?;
+    let fit = bundle_fit(chain, observations, [&start[0], &start[1]], &options)?;
     Ok(StudyBundle {
-        arm: setup.nominal_arm.corrected(fit.chain),
-        models: fit.models,
-        kinematic_names: fit.kinematic_names,
+        arm: setup.nominal_arm.corrected(fit.chain.clone()),
+        models: fit.models.clone(),
+        kinematic_names: fit.kinematic_names.clone(),
         options,
+        fit,
     })
 }
 

@@ -23,11 +23,9 @@ fn run(variant: Variant, grid: Vec<usize>, methods: Vec<Method>) -> StudyReport 
 #[test]
 fn paper_ordering_standard_static_online() {
     // Four mid-workspace targets: both z levels, two ranges.
-    let r = run(
-        Variant::Paper,
-        vec![22, 23, 32, 33],
-        Method::paper_methods(),
-    );
+    let mut methods = Method::paper_methods();
+    methods.push(Method::Static);
+    let r = run(Variant::Paper, vec![22, 23, 32, 33], methods);
     assert_eq!(r.targets.len(), 4);
     assert_eq!(r.preplan.poses, 40);
     assert_eq!(r.preplan.observed, 40);
@@ -38,10 +36,13 @@ fn paper_ordering_standard_static_online() {
             .map(|m| m.stats.mean_mm)
             .unwrap()
     };
-    let (s, st, on) = (mean("standard"), mean("static"), mean("online"));
+    let (s, st, on) = (mean("standard"), mean("static_paper"), mean("online_paper"));
     assert!(s > 10.0, "flight standard {s} mm");
     assert!(s > st && st > on, "standard {s}, static {st}, online {on}");
     assert!(on < 3.0, "online {on} mm");
+    // A rig's Static move (bundle models, corrected IK) beats the paper's eq. 1 placement.
+    let sb = mean("static");
+    assert!(sb < st, "static (bundle) {sb} mm vs static_paper {st} mm");
     for m in &r.methods {
         assert!(m.failures.is_empty(), "{}: {:?}", m.name, m.failures);
     }
