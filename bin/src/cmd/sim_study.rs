@@ -22,6 +22,9 @@ pub enum VariantArg {
     Drift,
     /// Drift + 0.25° backlash + 4096-count encoders + rendered images + the AprilTag tracker.
     Realistic,
+    /// Paper + truth-arm errors no method models: tilted pitch axes (0.3°), a 3 mm lateral
+    /// elbow offset, a 0.05° periodic gear error, gravity sag (`docs/estimation.md`).
+    Unmodelled,
 }
 
 impl From<VariantArg> for Variant {
@@ -30,6 +33,7 @@ impl From<VariantArg> for Variant {
             VariantArg::Paper => Variant::Paper,
             VariantArg::Drift => Variant::Drift,
             VariantArg::Realistic => Variant::Realistic,
+            VariantArg::Unmodelled => Variant::Unmodelled,
         }
     }
 }
@@ -160,7 +164,7 @@ fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
         ..RunOptions::default()
     };
     let report = match variant {
-        Variant::Paper | Variant::Drift => {
+        Variant::Paper | Variant::Drift | Variant::Unmodelled => {
             let mut arm: StudyArm =
                 SimArm::new(setup.truth_arm.clone(), setup.arm.clone(), SimClock::new())?;
             let mut oracle = OracleStereo::new(setup.truth_cameras.clone(), setup.sigma_px, seed)?;

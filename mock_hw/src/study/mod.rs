@@ -10,6 +10,7 @@ pub mod run;
 pub mod setup;
 pub mod stats;
 pub mod targets;
+pub mod unmodelled;
 
 pub use hips::preplan::{generate_preplan, PreplanOptions, PreplanPose};
 pub use methods::Method;
@@ -22,3 +23,4 @@ pub use run::{
 pub use setup::{PreplanFamily, StudySetup, Variant, REALISTIC_TAG_SIZE_M};
 pub use stats::ErrorStats;
 pub use targets::paper_target_grid;
+pub use unmodelled::Unmodelled;

@@ -9,6 +9,7 @@
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
+use super::unmodelled::Unmodelled;
 use crate::error::MockError;
 use crate::render::{Fiducial, FiducialPattern};
 use crate::sim_arm::TruthKinematics;
@@ -23,6 +24,9 @@ pub const TRUTH_LENGTHS_M: [f64; 3] = [0.36, 0.306, 0.105];
 pub struct PaperArm {
     /// L1, L2, L3 (m).
     pub lengths_m: [f64; 3],
+    /// Errors beyond the link lengths that no method models (variant `unmodelled`); they
+    /// change [`PaperArm::fk`] only (IK and flange orientation stay the closed form's).
+    pub unmodelled: Option<Unmodelled>,
 }
 
 impl PaperArm {
@@ -36,7 +40,16 @@ impl PaperArm {
                 )));
             }
         }
-        Ok(Self { lengths_m })
+        Ok(Self {
+            lengths_m,
+            unmodelled: None,
+        })
+    }
+
+    /// The same arm with the unmodelled errors `u`.
+    pub fn with_unmodelled(mut self, u: Unmodelled) -> Self {
+        self.unmodelled = Some(u);
+        self
     }
 
     /// Joint limits (rad): ±π on every joint (the spec sets none).
@@ -64,6 +77,9 @@ impl PaperArm {
     /// Tool point = fiducial (m, base frame) at joints `q` (rad).
     pub fn fk(&self, q: &[f64]) -> Result<Vector3<f64>, MockError> {
         let [q1, q2, q3, q4] = Self::check(q)?;
+        if let Some(u) = &self.unmodelled {
+            return Ok(u.fk(self.lengths_m, [q1, q2, q3, q4]));
+        }
         let [l1, l2, l3] = self.lengths_m;
         let (a2, a3, a4) = (q2, q2 + q3, q2 + q3 + q4);
         let r = l1 * a2.cos() + l2 * a3.cos() + l3 * a4.cos();

@@ -6,8 +6,9 @@ use nalgebra::Vector3;
 use super::cameras::{drifted, paper_camera_pair};
 use super::nominal::NominalArm;
 use super::paper_arm::{PaperArm, TRUTH_LENGTHS_M};
+use super::unmodelled::{Unmodelled, SAG_RAD};
 use crate::error::MockError;
-use crate::sim_arm::SimArmConfig;
+use crate::sim_arm::{GravitySag, SimArmConfig};
 
 /// Which version of the study is run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -20,6 +21,10 @@ pub enum Variant {
     /// Drift, plus 0.25° backlash per joint, 4096-count encoders, rendered images and a real
     /// fiducial detector (the detector is supplied by the caller).
     Realistic,
+    /// As `Paper` (exact cameras, oracle with 0.5 px), with truth-arm errors no method models
+    /// ([`super::unmodelled`]): tilted pitch axes, a lateral elbow offset, a periodic gear
+    /// error, and gravity sag ([`SimArmConfig::sag`], growing with the reach).
+    Unmodelled,
 }
 
 impl Variant {
@@ -29,6 +34,7 @@ impl Variant {
             Variant::Paper => "paper",
             Variant::Drift => "drift",
             Variant::Realistic => "realistic",
+            Variant::Unmodelled => "unmodelled",
         }
     }
 }
@@ -107,10 +113,13 @@ impl StudySetup {
     /// The protocol's set-up for `variant`, noise and arm seeded by `seed`.
     pub fn new(variant: Variant, seed: u64) -> Result<Self, MockError> {
         let nominal_arm = NominalArm::paper();
-        let truth_arm = PaperArm::new(TRUTH_LENGTHS_M)?;
+        let mut truth_arm = PaperArm::new(TRUTH_LENGTHS_M)?;
+        if variant == Variant::Unmodelled {
+            truth_arm = truth_arm.with_unmodelled(Unmodelled::for_seed(seed));
+        }
         let nominal_cameras = paper_camera_pair()?;
         let truth_cameras = match variant {
-            Variant::Paper => nominal_cameras.clone(),
+            Variant::Paper | Variant::Unmodelled => nominal_cameras.clone(),
             Variant::Drift | Variant::Realistic => [
                 drifted(&nominal_cameras[0], DRIFT_ANGLE_RAD, DRIFT_SHIFT_M),
                 drifted(&nominal_cameras[1], DRIFT_ANGLE_RAD, DRIFT_SHIFT_M),
@@ -122,6 +131,12 @@ impl StudySetup {
         arm.seed = seed ^ 0x05ee_da77;
         // Start folded up, in front of the cameras.
         arm.start_rad = vec![0.0, -0.3, 1.2, 0.3];
+        if variant == Variant::Unmodelled {
+            arm.sag = Some(GravitySag {
+                compliance_rad: vec![0.0, SAG_RAD[0], SAG_RAD[1], SAG_RAD[2]],
+                pitch_joints: vec![false, true, true, true],
+            });
+        }
         if variant == Variant::Realistic {
             arm.backlash_rad = vec![REALISTIC_BACKLASH_RAD; n];
             arm.counts_per_turn = Some(REALISTIC_COUNTS_PER_TURN);
