@@ -26,6 +26,7 @@ pub mod target;
 pub mod target_frame;
 pub mod target_move;
 pub mod uncertainty;
+pub mod visibility;
 
 #[cfg(test)]
 mod hips_loop_bundle_tests;

@@ -4,7 +4,8 @@
 //! Poses come from [`hips::preplan::generate_preplan`] (Halton candidates in the joint limits,
 //! farthest-point spread over both images and joint space), keeping those where the nominal
 //! FK of the fiducial projects into both nominal images with a margin, inside the safety
-//! workspace, and — for a flat tag whose face direction is known — facing both cameras.
+//! workspace, and — for a flat tag whose face direction is known — facing both cameras: the
+//! one rule [`hips::visibility::VisibilityPolicy`], which the study's preplan uses too.
 
 use std::path::Path;
 
@@ -12,6 +13,7 @@ use anyhow::{bail, Context, Result};
 use hips::camera::CameraModel;
 use hips::chain_kinematics::ChainKinematics;
 use hips::preplan::{generate_preplan, PreplanOptions};
+use hips::visibility::VisibilityPolicy;
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -38,6 +40,21 @@ pub struct PlanSettings {
     /// in the image, not cut. 0 for a point.
     #[serde(default)]
     pub fiducial_radius_m: f64,
+}
+
+impl PlanSettings {
+    /// The visibility policy of these settings (the workspace box is checked beside it, by
+    /// the rig's safety limits).
+    pub fn visibility(&self) -> VisibilityPolicy {
+        VisibilityPolicy {
+            image_margin_px: self.image_margin_px,
+            fiducial_radius_m: self.fiducial_radius_m,
+            facing: self
+                .facing
+                .map(|(n, a)| (Vector3::new(n[0], n[1], n[2]).normalize(), a)),
+            workspace_m: None,
+        }
+    }
 }
 
 /// A run's preplan: the settings, the rig it was made for, and the poses.
@@ -79,13 +96,6 @@ impl Plan {
     }
 }
 
-fn inside(q: &Vector2<f64>, size: (u32, u32), margin: f64) -> bool {
-    q.x >= -0.5 + margin
-        && q.y >= -0.5 + margin
-        && q.x <= f64::from(size.0) - 0.5 - margin
-        && q.y <= f64::from(size.1) - 0.5 - margin
-}
-
 /// One chosen pose: joint goals (rad) and the fiducial pixels the nominal models predict there,
 /// left and right (px).
 pub type PlannedPose = (Vec<f64>, [Vector2<f64>; 2]);
@@ -114,42 +124,14 @@ pub fn make_plan(
     if size.0 == 0 || image_size(&nominal[1]).0 == 0 {
         bail!("the nominal camera models do not give their image size (add it to the model files)");
     }
-    let facing = settings
-        .facing
-        .map(|(n, a)| (Vector3::new(n[0], n[1], n[2]).normalize(), a.cos()));
+    let policy = settings.visibility();
+    // The workspace box stays the rig's `SafetyLimits` (one safety type is being made of it
+    // and `hips::safety`); the policy checks the rest.
     let poses = generate_preplan(&options, size, |q| {
-        let p = chain.fiducial_position(q).ok()?;
         if !safety.contains(&chain.tool_position(q).ok()?) {
             return None;
         }
-        if let Some((normal, min_cos)) = facing {
-            let face = chain.world_from_flange(q).ok()?.rotation * normal;
-            if nominal
-                .iter()
-                .any(|c| face.dot(&(c.c - p).normalize()) < min_cos)
-            {
-                return None;
-            }
-        }
-        if settings.fiducial_radius_m > 0.0 {
-            for axis in 0..3 {
-                for sign in [-1.0, 1.0] {
-                    let mut e = p;
-                    e[axis] += sign * settings.fiducial_radius_m;
-                    for c in nominal {
-                        let q = c.project(&e).ok()?;
-                        if !inside(&q, image_size(c), 0.0) {
-                            return None;
-                        }
-                    }
-                }
-            }
-        }
-        let l = nominal[0].project(&p).ok()?;
-        let r = nominal[1].project(&p).ok()?;
-        (inside(&l, image_size(&nominal[0]), settings.image_margin_px)
-            && inside(&r, image_size(&nominal[1]), settings.image_margin_px))
-        .then_some([l, r])
+        policy.check(chain, nominal, q)
     })
     .context("choosing the preplan poses")?;
     Ok(poses
