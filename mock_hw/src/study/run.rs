@@ -27,7 +27,6 @@ use crate::render::RayModel;
 use crate::sim_arm::SimArm;
 use hips::planner::take_up_waypoint;
 use hips::preplan::{generate_preplan, PreplanOptions};
-use hips::visibility::VisibilityPolicy;
 
 /// Stereo pixels (left, right) of one point.
 pub type StereoPx = [Vector2<f64>; 2];
@@ -183,25 +182,28 @@ fn project_pair(models: &[CameraModel; 2], p: &Vector3<f64>, margin_px: f64) -> 
     .then_some([l, r])
 }
 
-/// The study's visibility rule, the one `hips calibrate` applies
-/// ([`hips::visibility::VisibilityPolicy`]): the fiducial 20 px inside both nominal images;
-/// for a flat fiducial (realistic variant) also the whole plate (0.75 of its side around the
-/// centre along every axis) in both images and its face (−x of the flange) within
-/// `max_view_angle_rad` of both cameras. No workspace box (the study has no safety limits).
-pub fn study_visibility(setup: &StudySetup) -> VisibilityPolicy {
-    VisibilityPolicy {
-        image_margin_px: 20.0,
-        fiducial_radius_m: setup.plate_size_m.map_or(0.0, |s| 0.75 * s),
-        facing: setup.max_view_angle_rad.map(|a| (-Vector3::x(), a)),
-        workspace_m: None,
-    }
+/// Whether the plate's printed face (−x of the flange of the nominal chain at `q`) is within
+/// `max_angle_rad` of the direction to both nominal cameras.
+fn plate_faces_cameras(setup: &StudySetup, q: &[f64], max_angle_rad: f64) -> bool {
+    let (Ok(rot), Ok(p)) = (
+        setup.nominal_arm.flange_rotation(q),
+        setup.nominal_arm.fk(q),
+    ) else {
+        return false;
+    };
+    let face = -(rot * Vector3::x());
+    setup
+        .nominal_cameras
+        .iter()
+        .all(|c| face.dot(&(c.c - p).normalize()) >= max_angle_rad.cos())
 }
 
 /// Maps the preplan generator's coordinates to joint angles (rad).
 type ToJoints = Box<dyn Fn(&[f64]) -> Vec<f64>>;
 
 /// The study's preplan: 40 poses from the generator over the set-up's [`PreplanFamily`],
-/// visibility judged with the nominal chain and cameras by [`study_visibility`].
+/// visibility judged with the nominal chain and cameras, 20 px inside the image border (and,
+/// for a flat fiducial, facing both cameras within `max_view_angle_rad`).
 pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f64>>, MockError> {
     let limits = setup.arm.limits_rad.clone();
     // Generator coordinates → joints.
@@ -246,14 +248,27 @@ pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f6
             .zip(&limits)
             .all(|(v, (lo, hi))| v >= lo && v <= hi)
     };
-    let policy = study_visibility(setup);
-    let chain = setup.nominal_arm.chain();
     let poses = generate_preplan(&options, size, |u| {
         let q = to_joints(u);
         if !within(&q) {
             return None;
         }
-        policy.check(chain, &setup.nominal_cameras, &q)
+        if let Some(max) = setup.max_view_angle_rad {
+            if !plate_faces_cameras(setup, &q, max) {
+                return None;
+            }
+        }
+        let p = setup.nominal_arm.fk(&q).ok()?;
+        if let Some(size) = setup.plate_size_m {
+            // The whole plate (its corners, a quarter of the side beyond the tag) in view.
+            let rot = setup.nominal_arm.flange_rotation(&q).ok()?;
+            let half = 0.5 * size * 1.25;
+            for (a, b) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                let corner = p + rot * Vector3::new(0.0, a * half, b * half);
+                project_pair(&setup.nominal_cameras, &corner, 10.0)?;
+            }
+        }
+        project_pair(&setup.nominal_cameras, &p, 20.0)
     })?;
     Ok(poses.into_iter().map(|p| to_joints(&p.q_rad)).collect())
 }
