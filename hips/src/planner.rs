@@ -9,6 +9,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{HipsError, Result};
+use crate::kinematics::Chain;
 use crate::target_frame::TargetFrame;
 
 /// What the planner and the loop need from an arm's nominal kinematic model. Angles in rad
@@ -34,10 +35,22 @@ pub trait Kinematics {
         None
     }
 
-    /// The serial chain behind these kinematics, when there is one: joint axes, the flange
-    /// frame and the tool point for code that needs more than the fiducial's position (the
-    /// backlash run's joint axes and tag corners). `None` (the default): positions only.
-    fn chain(&self) -> Option<&crate::kinematics::Chain> {
+    /// The chain these kinematics compute with, when there is one: the bundle fit
+    /// ([`crate::estimate::BundleEstimator`]) estimates corrections of it, and the backlash run
+    /// takes joint axes, the flange frame and the tool point from it. `None` (the default):
+    /// positions only, camera-only estimation.
+    fn chain(&self) -> Option<&Chain> {
+        None
+    }
+
+    /// The same kinematics (IK settings, limits) computing with `chain`, a corrected copy of
+    /// [`Kinematics::chain`]: its FK and its IK (the corrected-chain IK). `None` (the
+    /// default) when these kinematics cannot be corrected.
+    fn with_chain(&self, chain: Chain) -> Option<Self>
+    where
+        Self: Sized,
+    {
+        let _ = chain;
         None
     }
 }

@@ -3,6 +3,7 @@
 pub mod durable;
 pub mod fit_report;
 pub mod hardware;
+pub mod kinematics_file;
 pub mod mock_hardware;
 pub mod mock_rig;
 pub mod motion;

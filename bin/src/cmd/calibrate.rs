@@ -7,7 +7,9 @@
 //! `samples.jsonl` (one record per pose, with the cameras' focus), `cameras.json` (V4L2: every
 //! camera control as read back at open; `cameras-resumed-N.json` for a resume after N poses),
 //! `left.cahvor`/`right.cahvor`, `report.json` (with a warning when the fitted baseline points
-//! the wrong way), `report.txt`, `residuals-left.png`/`residuals-right.png`.
+//! the wrong way), `report.txt`, `residuals-left.png`/`residuals-right.png`, and
+//! `kinematics.urdf` (the nominal chain with the bundle fit's kinematic corrections, fitted with
+//! both cameras to the same samples; loadable by ROS tools and by `hips move --models`).
 //!
 //! SIGINT/SIGTERM holds the arm within one bus poll (the move in progress is cut short; a
 //! finished observation is recorded), says where the arm stopped and how to resume, and exits
@@ -30,9 +32,11 @@ use serde_json::json;
 
 use crate::app::fit_report::{image_size, write_fit_report, COVERAGE_GRID, SIDES};
 use crate::app::hardware::{open_rig, OpenOptions, RigCameras, RigHardware};
+use crate::app::kinematics_file::write_corrected_kinematics;
 use crate::app::mock_rig::default_mock_rig;
 use crate::app::plan::{make_plan, plan_settings, Plan, PLAN_FILE};
 use crate::app::recording;
+use crate::app::rig_settings::KINEMATICS_FILE;
 use crate::app::session::{recording_observer, RecordState};
 use crate::app::signals;
 use crate::rig::{self, LoadedRig};
@@ -364,6 +368,15 @@ pub fn run(args: Args) -> Result<()> {
     let samples = hips_loop.samples_of(hips_loop.preplan())?;
     let baseline = hips::camera::check_baseline(&fits[0].model, &fits[1].model);
     let warnings: Vec<String> = baseline.warning().into_iter().collect();
+    // The bundle fit of the same samples: the corrected kinematics a later `hips move
+    // --models DIR` uses (for both its Static and On-Line moves).
+    let (bundle_doc, bundle_text) = match hips_loop.bundle_fit() {
+        Ok(b) => write_corrected_kinematics(&dir, b, "hips calibrate")?,
+        Err(e) => (
+            json!({"error": e.to_string()}),
+            format!("  bundle fit: not done ({e}); no {KINEMATICS_FILE} written\n"),
+        ),
+    };
     let extra = json!({
         "command": "calibrate",
         "rig": rig.name,
@@ -373,9 +386,11 @@ pub fn run(args: Args) -> Result<()> {
         "baseline": baseline,
         "focus": hips_loop.sample_focus(),
         "warnings": warnings,
+        "bundle": bundle_doc,
     });
-    let (doc, text) =
+    let (doc, mut text) =
         write_fit_report(&dir, "hips calibrate: Static HIPS", &fits, &samples, extra)?;
+    text.push_str(&bundle_text);
     if let Some(p) = &args.json {
         std::fs::write(p, serde_json::to_string_pretty(&doc)?)
             .with_context(|| format!("writing {}", p.display()))?;

@@ -22,6 +22,7 @@ use crate::app::motion::{
     parse_offset_mm, parse_pixel, parse_stereo_pixel,
 };
 use crate::app::recording;
+use crate::app::rig_settings::{calibrated_kinematics, estimator, KINEMATICS_FILE};
 use crate::rig::LoadedRig;
 
 /// Move the tool onto a target seen by the cameras.
@@ -34,13 +35,18 @@ pub struct Args {
     /// `hips mock-servo`).
     #[arg(long)]
     pub port: Option<PathBuf>,
-    /// Folder of the calibration (`hips calibrate --out`): left/right models and, for On-Line
-    /// moves, the dataset `samples.jsonl`.
+    /// Folder of the calibration (`hips calibrate --out`): left/right models, the corrected
+    /// kinematics `kinematics.urdf` (used when present) and, for On-Line moves, the dataset
+    /// `samples.jsonl`.
     #[arg(long)]
     pub models: PathBuf,
     /// One IK move with the Static models instead of the On-Line approach.
     #[arg(long = "static")]
     pub static_only: bool,
+    /// On-Line estimator: bundle (cameras + kinematic corrections) or camera (the paper's
+    /// eq. 2); default: the rig's hips.estimator.
+    #[arg(long)]
+    pub estimator: Option<String>,
     /// Target pixels `lx,ly,rx,ry` (px).
     #[arg(long, allow_negative_numbers = true)]
     pub pixel: Option<String>,
@@ -121,6 +127,16 @@ pub fn run(args: Args) -> Result<()> {
     let mut hips = hips.with_nominal_models(models.clone());
     if let Some(r) = &recorder {
         r.camera_models(&models);
+    }
+    if let Some(name) = &args.estimator {
+        hips.settings.estimator = estimator(name).context("--estimator")?;
+    }
+    if let Some(k) = calibrated_kinematics(&hips.kinematics, &args.models)? {
+        println!(
+            "  kinematics: {} (corrected by the calibration)",
+            args.models.join(KINEMATICS_FILE).display()
+        );
+        hips = hips.with_corrected_kinematics(k);
     }
     let mode = if args.static_only {
         MoveMode::Static
