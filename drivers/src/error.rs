@@ -144,6 +144,50 @@ pub enum DriverError {
         name: String,
     },
 
+    // ---- Feetech (drivers/src/feetech/) ----
+    /// A Feetech servo reported alarm bits in a status packet. Commanding stops; the other
+    /// servos hold.
+    #[error(
+        "servo {id}: alarm {decoded} (status error byte 0x{bits:02X}) in reply to {what}; \
+         motion stopped and the arm holds. {hint}"
+    )]
+    ServoAlarm {
+        /// Servo id.
+        id: u8,
+        /// Alarm bits (1 voltage, 2 angle sensor, 4 overheat, 8 over-current, 32 overload).
+        bits: u8,
+        /// Decoded bit names.
+        decoded: String,
+        /// The transaction whose reply carried the bits.
+        what: String,
+        /// What to do about it.
+        hint: String,
+    },
+    /// A joint pushed at its load limit without arriving (blocked, or too heavy a load).
+    #[error(
+        "joint {joint} (servo {id}) stalled: load {load_pct:.0} % at or above the {limit_pct:.0} % \
+         limit for {after_ms} ms while {error_rad:.4} rad from its goal; the arm was told to {action}"
+    )]
+    Stall {
+        /// Joint name.
+        joint: String,
+        /// Servo id.
+        id: u8,
+        /// Its load (% of maximum torque).
+        load_pct: f64,
+        /// The stall limit (%).
+        limit_pct: f64,
+        /// How long the load stayed above it (ms).
+        after_ms: u64,
+        /// Its remaining error (rad).
+        error_rad: f64,
+        /// What was done: `hold` or `torqueoff`.
+        action: String,
+    },
+    /// A move ended because a stop was requested; the arm holds where it was.
+    #[error("move stopped on request; the arm holds where it was")]
+    MoveStopped,
+
     // ---- cameras (drivers/src/camera/) ----
     /// A V4L2 operation on a camera failed; `hint` says what the user can do about it.
     #[error("camera {device}: {what}: {os_error}. {hint}")]
