@@ -1,8 +1,9 @@
-//! Simulated hardware: arm, stereo cameras, and a byte-level Dynamixel emulator.
+//! Simulated hardware: arm, stereo cameras, and byte-level Dynamixel and Feetech emulators.
 
 pub mod clock;
 pub mod error;
 pub mod fault;
+pub mod feetech_emu;
 pub mod oracle;
 pub mod render;
 pub mod servo_emu;

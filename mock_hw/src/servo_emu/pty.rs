@@ -242,7 +242,7 @@ impl Drop for ServoEmulator {
     }
 }
 
-fn make_link(link: &Path, target: &Path) -> Result<(), MockError> {
+pub(crate) fn make_link(link: &Path, target: &Path) -> Result<(), MockError> {
     match std::fs::symlink_metadata(link) {
         Ok(m) if m.file_type().is_symlink() => {
             std::fs::remove_file(link).map_err(|e| MockError::Link {
