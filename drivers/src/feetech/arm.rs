@@ -576,6 +576,12 @@ impl FeetechArm {
         let tol = self.config.tolerance;
         let stall = self.config.stall;
         let mut loaded_since: Vec<Option<Instant>> = vec![None; goal.len()];
+        // The load a servo reports saturates at its torque limit (written on STS only).
+        let torque_limit = match self.family {
+            Family::Sts => self.config.torque_limit,
+            Family::Scs => 1.0,
+        };
+        let stall_load = stall.load_limit * torque_limit;
         loop {
             if self.stop_requested() {
                 if let Err(e) = self.hold() {
@@ -595,7 +601,7 @@ impl FeetechArm {
                 return Ok(state.iter().map(|s| s.position).collect());
             }
             for (k, s) in state.iter().enumerate() {
-                if errors[k] > tol && s.load.abs() >= stall.load_limit {
+                if errors[k] > tol && s.load.abs() >= stall_load {
                     let since = *loaded_since[k].get_or_insert(now);
                     if now - since >= stall.after {
                         let j = self.config.joints[k].clone();
@@ -604,7 +610,7 @@ impl FeetechArm {
                             joint: j.name,
                             id: j.id,
                             load_pct: s.load.abs() * 100.0,
-                            limit_pct: stall.load_limit * 100.0,
+                            limit_pct: stall_load * 100.0,
                             after_ms: stall.after.as_millis() as u64,
                             error_rad: errors[k],
                             action: format!("{:?}", self.config.on_failure).to_lowercase(),

@@ -84,11 +84,11 @@ pub enum OnFailure {
     TorqueOff,
 }
 
-/// When a joint counts as stalled: its load stays above `load_limit` for `after` while the
-/// move has not arrived.
+/// When a joint counts as stalled: its load stays at or above `load_limit` of the torque limit
+/// for `after` while the move has not arrived (a servo cannot push harder than its torque limit).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StallPolicy {
-    /// Load fraction of the servo's maximum torque (0..=1) above which it is pushing too hard.
+    /// Fraction of the torque limit (0..=1) at which the servo counts as pushing too hard.
     pub load_limit: f64,
     /// How long the load must stay above the limit.
     pub after: Duration,

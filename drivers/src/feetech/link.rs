@@ -137,10 +137,10 @@ impl FeetechLink {
             let now = Instant::now();
             if now >= deadline {
                 if self.decoder.pending() > 0 {
-                    return Err(Failure::Garbled(format!(
-                        "{} bytes of an incomplete packet",
-                        self.decoder.pending()
-                    )));
+                    let n = self.decoder.pending();
+                    // Forget the fragment, so the next wait reports a plain timeout.
+                    self.decoder.clear();
+                    return Err(Failure::Garbled(format!("{n} bytes of a packet cut short")));
                 }
                 return Err(Failure::Timeout);
             }
