@@ -157,7 +157,23 @@ impl ServoBus {
             }
             Decoded::Packet(p) => {
                 self.stats.packets += 1;
-                self.dispatch(p)
+                for s in &mut self.servos {
+                    if p.id == BROADCAST_ID || p.id == s.id() {
+                        s.heard_instruction();
+                    }
+                }
+                if p.id != BROADCAST_ID && self.faults.take_corrupt_instruction(p.id) {
+                    self.stats.bad_crc += 1;
+                    match self.servo(p.id) {
+                        Some(s) => vec![(
+                            p.id,
+                            encode_status(p.id, s.error_byte(Some(StatusError::Crc)), &[]),
+                        )],
+                        None => Vec::new(),
+                    }
+                } else {
+                    self.dispatch(p)
+                }
             }
         };
         let now = self.clock.now();
