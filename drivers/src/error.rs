@@ -204,31 +204,6 @@ pub enum DriverError {
         /// What to do about it.
         hint: String,
     },
-    /// A joint pushed at its load limit without arriving (blocked, or too heavy a load).
-    #[error(
-        "joint {joint} (servo {id}) stalled: load {load_pct:.0} % at or above the {limit_pct:.0} % \
-         limit for {after_ms} ms while {error_rad:.4} rad from its goal; the arm was told to {action}"
-    )]
-    Stall {
-        /// Joint name.
-        joint: String,
-        /// Servo id.
-        id: u8,
-        /// Its load (% of maximum torque).
-        load_pct: f64,
-        /// The stall limit (%).
-        limit_pct: f64,
-        /// How long the load stayed above it (ms).
-        after_ms: u64,
-        /// Its remaining error (rad).
-        error_rad: f64,
-        /// What was done: `hold` or `torqueoff`.
-        action: String,
-    },
-    /// A move ended because a stop was requested; the arm holds where it was.
-    #[error("move stopped on request; the arm holds where it was")]
-    MoveStopped,
-
     // ---- cameras (drivers/src/camera/) ----
     /// A V4L2 operation on a camera failed; `hint` says what the user can do about it.
     #[error("camera {device}: {what}: {os_error}. {hint}")]

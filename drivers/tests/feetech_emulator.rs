@@ -2,16 +2,12 @@
 //! the driver's codec on one side, the emulator's own on the other. Ping, read and write, sync
 //! read and write, EEPROM under Lock, every alarm bit, retries, stall, timeout, stop, lost port.
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use drivers::dynamixel::{Direction, LinkOptions};
-use drivers::feetech::{
-    registers as reg, ArmConfig, FeetechArm, FeetechLink, JointConfig, Model, OnFailure,
-};
+use drivers::dynamixel::{Direction, FaultAction, LinkOptions};
+use drivers::feetech::{registers as reg, ArmConfig, FeetechArm, FeetechLink, JointConfig, Model};
 use drivers::DriverError;
-use hips::hardware::Arm;
+use hips::hardware::{Arm, StopToken};
 use mock_hw::feetech_emu::{alarm, FeetechEmulator, FeetechEmulatorConfig, FeetechModel};
 use mock_hw::servo_emu::Fault;
 
@@ -374,18 +370,21 @@ fn silent_servo_times_out_in_bounded_time() {
 }
 
 #[test]
-fn stall_is_detected_from_the_load_and_the_arm_holds() {
+fn load_above_the_limit_is_a_protective_stop_and_the_arm_holds() {
     let emu = emulator(FeetechModel::Sts3215, &[1, 2]);
     let mut c = config(&emu, Model::Sts3215, &[1, 2]);
-    c.stall.after = Duration::from_millis(30);
+    c.overload_time = Duration::from_millis(30);
     let mut arm = FeetechArm::connect(c).unwrap();
     emu.bus().servo_mut(2).unwrap().set_block(Some(2148.0));
     let err = arm
         .move_to(&[0.5, 0.5], Duration::from_secs(5))
         .unwrap_err();
     let msg = err.to_string();
-    assert!(matches!(&err, DriverError::Stall { id: 2, .. }), "{msg}");
-    assert!(msg.contains("joint j2") && msg.contains("hold"), "{msg}");
+    assert!(matches!(&err, DriverError::Overload { id: 2, .. }), "{msg}");
+    assert!(
+        msg.contains("joint j2") && msg.contains("holding where it is"),
+        "{msg}"
+    );
     eventually(&emu, "held at the obstacle", |b| {
         b.servo(2).unwrap().goal() == 2148
     });
@@ -397,35 +396,61 @@ fn stall_is_detected_from_the_load_and_the_arm_holds() {
 }
 
 #[test]
-fn timeout_turns_torque_off_where_the_config_allows() {
+fn timeout_names_goal_and_present_and_turns_torque_off_when_asked() {
     let emu = emulator(FeetechModel::Sts3215, &[1, 2]);
     let mut c = config(&emu, Model::Sts3215, &[1, 2]);
-    c.on_failure = OnFailure::TorqueOff;
-    c.joints[0].torque_off_on_shutdown = true;
+    c.on_fault = FaultAction::TorqueOff;
     c.speed = 0.05;
     let mut arm = FeetechArm::connect(c).unwrap();
     let err = arm
-        .move_to(&[1.0, 1.0], Duration::from_millis(100))
+        .move_to(&[1.0, 0.5], Duration::from_millis(100))
         .unwrap_err();
-    assert!(matches!(err, DriverError::MoveTimeout { .. }), "{err}");
+    let msg = err.to_string();
+    assert!(
+        matches!(&err, DriverError::MoveTimeout { id: 1, goal_deg, after, .. }
+            if (goal_deg - 1.0f64.to_degrees()).abs() < 1e-9 && after == "torque turned off"),
+        "{msg}"
+    );
     let bus = emu.bus();
-    assert!(!bus.servo(1).unwrap().torque_on());
-    assert!(bus.servo(2).unwrap().torque_on());
+    assert!(bus.servos().iter().all(|s| !s.torque_on()));
 }
 
 #[test]
-fn stop_flag_ends_a_move_and_holds() {
+fn stop_token_holds_or_turns_torque_off() {
     let (emu, mut arm) = connect(&[1]);
-    let flag = Arc::new(AtomicBool::new(true));
-    arm.set_stop_flag(Arc::clone(&flag));
+    let token = StopToken::new();
+    arm.set_stop_token(token.clone());
+    token.request_hold();
     let err = arm.move_to(&[1.0], Duration::from_secs(5)).unwrap_err();
-    assert!(matches!(err, DriverError::MoveStopped), "{err}");
+    assert!(
+        matches!(&err, DriverError::Stopped { after, .. } if after == "holding where it is"),
+        "{err}"
+    );
     eventually(&emu, "holds", |b| {
         let s = b.servo(1).unwrap();
-        s.goal() == s.present()
+        s.goal() == s.present() && s.torque_on()
     });
-    flag.store(false, Ordering::SeqCst);
+    token.reset();
     arm.move_to(&[0.2], Duration::from_secs(5)).unwrap();
+    // A stop asked mid-move, from another thread, is acted on at the next poll.
+    let mut c = arm.config().clone();
+    c.speed = 0.05;
+    drop(arm);
+    let mut arm = FeetechArm::connect(c).unwrap();
+    arm.set_stop_token(token.clone());
+    let t2 = token.clone();
+    let asker = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(20));
+        t2.request_torque_off();
+    });
+    let err = arm.move_to(&[-1.0], Duration::from_secs(20)).unwrap_err();
+    asker.join().unwrap();
+    assert!(
+        matches!(&err, DriverError::Stopped { after, .. } if after == "torque turned off"),
+        "{err}"
+    );
+    assert!(token.torque_off_confirmed());
+    assert!(!emu.bus().servo(1).unwrap().torque_on());
 }
 
 #[test]

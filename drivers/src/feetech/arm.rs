@@ -6,26 +6,32 @@
 //! under the Lock register when they differ, sets the torque limit, and turns torque on
 //! holding the present position. A move is one sync write of acceleration, goal position and
 //! goal speed, then a polling loop of state reads (position, speed, load, current, moving)
-//! that ends on arrival, on a stop request, on a stall (load above the limit too long), on the
+//! that ends on arrival, on a stop request, on a protective stop (load above the limit too long), on the
 //! timeout, or on an alarm bit in any reply. Alarms stop commanding and hold the other servos.
 //!
-//! The STS has no bus watchdog: a servo keeps its last goal and torque when the host goes
-//! away. What hips does instead: [`FeetechArm`] holds (goal = present) and turns torque off
-//! where the config says it is safe when it is dropped (normal exit, error unwinding, Ctrl-C
-//! handled by the command), and moves poll a stop flag between reads. A killed process
-//! (SIGKILL, a crash in the kernel, a pulled USB cable) leaves the servos at their last goal
-//! with torque on: the last goal is where the arm was going, never further.
+//! Stops follow [`hips::hardware::StopToken`]: a move checks the token before it sends and at
+//! every poll (≤ 50 ms apart); `Hold` writes goal = present, `TorqueOff` turns every joint limp
+//! and confirms it on the token.
+//!
+//! The STS has no bus watchdog (the Dynamixel's register 98): a servo keeps its last goal and
+//! torque when the host goes away. What hips does instead: [`FeetechArm`] holds (goal =
+//! present) and turns torque off where the config says it is safe when it is dropped (normal
+//! exit, error unwinding); a signal during a move is acted on at the next poll. The gap: a
+//! killed process (SIGKILL, a crash, a pulled USB cable) or a second signal while no move runs
+//! leaves the servos at their last goal with torque on. The last goal is where the arm was
+//! already going (inside the joint limits, which the servos also hold in EEPROM), never further.
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use hips::hardware::{StopLevel, StopToken};
+
 use super::alarms::{alarm_hints, describe_alarm};
-use super::config::{ArmConfig, OnFailure};
+use super::config::ArmConfig;
 use super::encoding::ByteOrder;
 use super::link::{FeetechLink, Reply};
 use super::model::{model_name, Family};
 use super::registers as reg;
+use crate::dynamixel::FaultAction;
 use crate::DriverError;
 
 /// One servo found on connect.
@@ -124,7 +130,7 @@ pub struct FeetechArm {
     family: Family,
     report: ConnectReport,
     fault: Option<ServoFault>,
-    stop: Option<Arc<AtomicBool>>,
+    stop: StopToken,
     shut_down: bool,
 }
 
@@ -141,7 +147,7 @@ impl FeetechArm {
             family,
             report: ConnectReport::default(),
             fault: None,
-            stop: None,
+            stop: StopToken::new(),
             shut_down: false,
         };
         arm.bring_up()?;
@@ -175,16 +181,6 @@ impl FeetechArm {
     /// The bus, for diagnostics.
     pub fn link_mut(&mut self) -> &mut FeetechLink {
         &mut self.link
-    }
-
-    /// A flag that, once set (by a Ctrl-C handler, another thread), ends the running move:
-    /// the arm holds where it is and the move returns [`DriverError::MoveStopped`].
-    pub fn set_stop_flag(&mut self, flag: Arc<AtomicBool>) {
-        self.stop = Some(flag);
-    }
-
-    fn stop_requested(&self) -> bool {
-        self.stop.as_ref().is_some_and(|f| f.load(Ordering::SeqCst))
     }
 
     /// Read one register of servo `id`; alarm bits in the reply become an error.
@@ -558,36 +554,73 @@ impl FeetechArm {
         self.release_safe_joints()
     }
 
-    fn fail(&mut self) {
-        let result = match self.config.on_failure {
-            OnFailure::Hold => self.hold(),
-            OnFailure::TorqueOff => self.release_safe_joints(),
+    /// Leave the arm as `on_fault` says after a failed move; the words for the error.
+    fn after_fault(&mut self) -> String {
+        let action = self.config.on_fault;
+        let r = match action {
+            FaultAction::Hold => self.hold(),
+            FaultAction::TorqueOff => self.all_torque_off(),
         };
-        if let Err(e) = result {
-            tracing::error!(
-                "could not {:?} after a failed move: {e}",
-                self.config.on_failure
-            );
+        match r {
+            Ok(()) => action.describe().to_string(),
+            Err(e) => format!("could not leave it {}: {e}", action.describe()),
         }
     }
 
-    fn wait_arrival(&mut self, goal: &[i32], timeout: Duration) -> Result<Vec<f64>, DriverError> {
+    fn all_torque_off(&mut self) -> Result<(), DriverError> {
+        let mut first_err = None;
+        for id in self.ids() {
+            if let Err(e) = self.link.write(
+                id,
+                reg::TORQUE_ENABLE.address,
+                &[0],
+                reg::TORQUE_ENABLE.name,
+            ) {
+                first_err.get_or_insert(e);
+            }
+        }
+        first_err.map_or(Ok(()), Err)
+    }
+
+    /// Act on a stop request now: hold, or turn torque off (and confirm it on the token).
+    /// Returns the error a move reports.
+    fn stop_now(&mut self) -> DriverError {
+        let token = self.stop.clone();
+        let after = if token.level() == StopLevel::TorqueOff {
+            let r = self.all_torque_off();
+            token.confirm_torque_off();
+            if let Err(e) = r {
+                return e;
+            }
+            "torque turned off"
+        } else {
+            if let Err(e) = self.hold() {
+                return e;
+            }
+            "holding where it is"
+        };
+        let joints_deg = self
+            .read_state()
+            .map(|s| s.iter().map(|j| j.position.to_degrees()).collect())
+            .unwrap_or_default();
+        DriverError::Stopped {
+            joints_deg,
+            after: after.into(),
+        }
+    }
+
+    fn wait_arrival(
+        &mut self,
+        goal_rad: &[f64],
+        goal: &[i32],
+        timeout: Duration,
+    ) -> Result<Vec<f64>, DriverError> {
         let start = Instant::now();
         let tol = self.config.tolerance;
-        let stall = self.config.stall;
-        let mut loaded_since: Vec<Option<Instant>> = vec![None; goal.len()];
-        // The load a servo reports saturates at its torque limit (written on STS only).
-        let torque_limit = match self.family {
-            Family::Sts => self.config.torque_limit,
-            Family::Scs => 1.0,
-        };
-        let stall_load = stall.load_limit * torque_limit;
+        let mut over_since: Vec<Option<Instant>> = vec![None; goal.len()];
         loop {
-            if self.stop_requested() {
-                if let Err(e) = self.hold() {
-                    tracing::error!("could not hold after a stop request: {e}");
-                }
-                return Err(DriverError::MoveStopped);
+            if self.stop.is_requested() {
+                return Err(self.stop_now());
             }
             let state = self.read_state()?;
             let now = Instant::now();
@@ -600,24 +633,27 @@ impl FeetechArm {
             if errors.iter().all(|&e| e <= tol) && state.iter().all(|s| !s.moving) {
                 return Ok(state.iter().map(|s| s.position).collect());
             }
-            for (k, s) in state.iter().enumerate() {
-                if errors[k] > tol && s.load.abs() >= stall_load {
-                    let since = *loaded_since[k].get_or_insert(now);
-                    if now - since >= stall.after {
-                        let j = self.config.joints[k].clone();
-                        self.fail();
-                        return Err(DriverError::Stall {
-                            joint: j.name,
+            if let Some(limit) = self.config.max_load_percent {
+                for (k, s) in state.iter().enumerate() {
+                    let load_percent = s.load.abs() * 100.0;
+                    if errors[k] <= tol || load_percent < limit {
+                        over_since[k] = None;
+                        continue;
+                    }
+                    let since = *over_since[k].get_or_insert(now);
+                    if now - since >= self.config.overload_time {
+                        let after = self.after_fault();
+                        let j = &self.config.joints[k];
+                        return Err(DriverError::Overload {
+                            joint: j.name.clone(),
                             id: j.id,
-                            load_pct: s.load.abs() * 100.0,
-                            limit_pct: stall_load * 100.0,
-                            after_ms: stall.after.as_millis() as u64,
-                            error_rad: errors[k],
-                            action: format!("{:?}", self.config.on_failure).to_lowercase(),
+                            load_percent,
+                            limit_percent: limit,
+                            over_ms: (now - since).as_millis() as u64,
+                            present_deg: s.position.to_degrees(),
+                            after,
                         });
                     }
-                } else {
-                    loaded_since[k] = None;
                 }
             }
             if now - start >= timeout {
@@ -626,14 +662,18 @@ impl FeetechArm {
                     .enumerate()
                     .max_by(|a, b| a.1.total_cmp(b.1))
                     .unwrap_or((0, &0.0));
-                let j = self.config.joints[k].clone();
-                self.fail();
+                let after = self.after_fault();
+                let j = &self.config.joints[k];
                 return Err(DriverError::MoveTimeout {
                     timeout_ms: timeout.as_millis() as u64,
-                    joint: j.name,
+                    joint: j.name.clone(),
                     id: j.id,
                     error_rad: e,
                     tolerance_rad: tol,
+                    goal_deg: goal_rad.get(k).copied().unwrap_or(f64::NAN).to_degrees(),
+                    present_deg: state[k].position.to_degrees(),
+                    load_percent: state[k].load * 100.0,
+                    after,
                 });
             }
             std::thread::sleep(self.config.poll_interval);
@@ -664,15 +704,26 @@ impl hips::hardware::Arm for FeetechArm {
     }
 
     fn move_to(&mut self, goal_rad: &[f64], timeout: Duration) -> Result<Vec<f64>, DriverError> {
+        if self.stop.is_requested() {
+            return Err(self.stop_now());
+        }
         if let Some(f) = &self.fault {
             return Err(f.error());
         }
         let counts = self.goal_counts(goal_rad)?;
         self.command(goal_rad)?;
-        self.wait_arrival(&counts, timeout)
+        self.wait_arrival(goal_rad, &counts, timeout)
     }
 
     fn stop(&mut self) -> Result<(), DriverError> {
         self.hold()
+    }
+
+    fn torque_off(&mut self) -> Result<(), DriverError> {
+        self.all_torque_off()
+    }
+
+    fn set_stop_token(&mut self, token: StopToken) {
+        self.stop = token;
     }
 }

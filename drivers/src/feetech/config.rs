@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use super::model::Model;
-use crate::dynamixel::{Direction, LinkOptions};
+use crate::dynamixel::{Direction, FaultAction, LinkOptions};
 use crate::DriverError;
 
 /// One joint and its servo.
@@ -75,25 +75,6 @@ impl JointConfig {
     }
 }
 
-/// What a move does when it times out or stalls, before it reports the error.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum OnFailure {
-    /// Goal = present position on every servo (the arm stays up).
-    Hold,
-    /// Torque off on the joints whose config allows it; the others hold.
-    TorqueOff,
-}
-
-/// When a joint counts as stalled: its load stays at or above `load_limit` of the torque limit
-/// for `after` while the move has not arrived (a servo cannot push harder than its torque limit).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StallPolicy {
-    /// Fraction of the torque limit (0..=1) at which the servo counts as pushing too hard.
-    pub load_limit: f64,
-    /// How long the load must stay above the limit.
-    pub after: Duration,
-}
-
 /// A whole arm on one bus.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmConfig {
@@ -114,12 +95,17 @@ pub struct ArmConfig {
     pub tolerance: f64,
     /// Reply timeout and retries.
     pub link: LinkOptions,
-    /// Wait between state reads while a move runs.
+    /// Wait between state reads while a move runs (at most 50 ms: a stop request is acted on
+    /// at the next poll).
     pub poll_interval: Duration,
-    /// Stall detection from the servos' present load.
-    pub stall: StallPolicy,
-    /// What a timed-out or stalled move does before reporting.
-    pub on_failure: OnFailure,
+    /// What a move that times out or overloads leaves behind.
+    pub on_fault: FaultAction,
+    /// Protective stop: a joint whose load (% of the servo's maximum torque, Present Load / 10)
+    /// stays at or above this for `overload_time` while its move has not arrived stops the arm.
+    /// It must be below the torque limit, where an STS servo's load saturates. `None`: not watched.
+    pub max_load_percent: Option<f64>,
+    /// How long a load may stay above `max_load_percent` before the protective stop.
+    pub overload_time: Duration,
 }
 
 /// Goal Speed unit of STS servos (counts/s per register count).
@@ -130,7 +116,8 @@ pub const ACCELERATION_UNIT_COUNTS_S2: f64 = 100.0;
 impl ArmConfig {
     /// A config with the given joints and defaults: 1 Mbps, 1 rad/s, 10 rad/s², torque limit
     /// 50 %, tolerance 3 counts (≈ 4.6 mrad on an STS3215, above its ±1-count dead band),
-    /// 20 ms reply timeout, 2 retries, 5 ms poll, stall at 90 % load for 300 ms, hold on failure.
+    /// 20 ms reply timeout, 2 retries, 5 ms poll, protective stop at 45 % load for 300 ms,
+    /// hold on a fault.
     pub fn new(port: impl Into<PathBuf>, joints: Vec<JointConfig>) -> Self {
         Self {
             port: port.into(),
@@ -145,11 +132,9 @@ impl ArmConfig {
                 retries: 2,
             },
             poll_interval: Duration::from_millis(5),
-            stall: StallPolicy {
-                load_limit: 0.9,
-                after: Duration::from_millis(300),
-            },
-            on_failure: OnFailure::Hold,
+            on_fault: FaultAction::Hold,
+            max_load_percent: Some(45.0),
+            overload_time: Duration::from_millis(300),
         }
     }
 
@@ -178,7 +163,7 @@ impl ArmConfig {
             ("acceleration", self.acceleration),
             ("torque_limit", self.torque_limit),
             ("tolerance", self.tolerance),
-            ("stall.load_limit", self.stall.load_limit),
+            ("max_load_percent", self.max_load_percent.unwrap_or(1.0)),
         ] {
             if !v.is_finite() {
                 return Err(DriverError::NotFinite {
@@ -205,10 +190,25 @@ impl ArmConfig {
                 format!("{} is not a fraction in (0, 1]", self.torque_limit),
             );
         }
-        if !(0.0..=1.0).contains(&self.stall.load_limit) {
+        if let Some(l) = self.max_load_percent {
+            let top = self.torque_limit * 100.0;
+            if !(l > 0.0 && l < top) {
+                return bad(
+                    "max_load_percent".into(),
+                    format!(
+                        "{l} % is not in (0, {top}): an STS servo's load stops at its torque limit \
+                         ({top} %), so the protective stop would never trigger"
+                    ),
+                );
+            }
+        }
+        if self.poll_interval.is_zero() || self.poll_interval > Duration::from_millis(50) {
             return bad(
-                "stall.load_limit".into(),
-                format!("{} is not a fraction in [0, 1]", self.stall.load_limit),
+                "poll_interval".into(),
+                format!(
+                    "{} ms is not in (0, 50]: a stop request is acted on at the next poll",
+                    self.poll_interval.as_millis()
+                ),
             );
         }
         if self.tolerance <= 0.0 {

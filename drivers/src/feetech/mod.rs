@@ -5,7 +5,7 @@
 //! * [`encoding`]: byte order per family and sign-magnitude values.
 //! * [`model`], [`registers`], [`alarms`]: models, the control table, alarm bits.
 //! * [`link`]: the bus with bounded retries, sync read (STS) and one-by-one reads (SCS).
-//! * [`config`]: joints (id, model, direction, zero, limits), speed, stall and failure policy.
+//! * [`config`]: joints (id, model, direction, zero, limits), speed, load watch, fault action.
 //! * [`arm`]: [`FeetechArm`], the [`hips::hardware::Arm`] implementation.
 
 pub mod alarms;
@@ -18,6 +18,6 @@ pub mod packet;
 pub mod registers;
 
 pub use arm::{baud_of_code, ConnectReport, FeetechArm, JointState, ServoFault, ServoInfo};
-pub use config::{ArmConfig, JointConfig, OnFailure, StallPolicy};
+pub use config::{ArmConfig, JointConfig};
 pub use link::{FeetechLink, Reply};
 pub use model::{Family, Model};
