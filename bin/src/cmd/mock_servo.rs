@@ -1,5 +1,6 @@
-//! `hips mock-servo`: serve emulated X-series servos on a pty, so `hips servo …` and the arm
-//! driver can be tried without hardware.
+//! `hips mock-servo`: serve emulated X-series (or, with `--protocol feetech`, Feetech
+//! STS3215/SCS0009) servos on a pty, so `hips servo …` and the arm drivers can be tried
+//! without hardware.
 
 use std::path::PathBuf;
 
@@ -9,18 +10,25 @@ use mock_hw::servo_emu::{code_of_baud, ClockMode, EmulatorConfig, ServoEmulator,
 
 use super::ids::parse_ids;
 
-/// Serve emulated Dynamixel X-series servos on a pseudo-terminal until Ctrl-C.
+/// Serve emulated Dynamixel X-series or Feetech servos on a pseudo-terminal until Ctrl-C.
 #[derive(Debug, Args)]
 pub struct MockServoArgs {
+    /// Bus protocol: dynamixel (X-series, protocol 2.0) or feetech (STS/SCS).
+    #[arg(long, default_value = "dynamixel")]
+    pub protocol: String,
     /// Symlink to create for the emulated port, e.g. /tmp/ttyDXL (an existing symlink is replaced).
     #[arg(long)]
     pub link: PathBuf,
     /// Servo ids, e.g. 1,2,3,4 or 1-6.
     #[arg(long, default_value = "1,2,3,4")]
     pub ids: String,
-    /// Servo model: xl330-m288, xl430-w250, xm430-w350, xm540-w270, xh430-w350.
-    #[arg(long, default_value = "xm430-w350")]
-    pub model: String,
+    /// Servo model: xl330-m288, xl430-w250, xm430-w350 (default), xm540-w270, xh430-w350; with
+    /// --protocol feetech: sts3215 (default), scs0009.
+    #[arg(long)]
+    pub model: Option<String>,
+    /// Feetech only: backlash of every servo (deg of free play between motor and output).
+    #[arg(long, default_value_t = 0.0)]
+    pub backlash_deg: f64,
     /// Baud rate the servos are set to (bit/s): 9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000, 4500000.
     #[arg(long, default_value_t = 1_000_000)]
     pub baud: u32,
@@ -34,7 +42,7 @@ pub struct MockServoArgs {
 }
 
 /// Servo ids to stall, from `--fault stall:ID` arguments.
-fn stalls(faults: &[String], ids: &[u8]) -> anyhow::Result<Vec<u8>> {
+pub(crate) fn stalls(faults: &[String], ids: &[u8]) -> anyhow::Result<Vec<u8>> {
     faults
         .iter()
         .map(|f| {
@@ -55,12 +63,18 @@ fn stalls(faults: &[String], ids: &[u8]) -> anyhow::Result<Vec<u8>> {
 
 /// Run the command.
 pub fn run(args: MockServoArgs) -> anyhow::Result<()> {
+    match args.protocol.as_str() {
+        "dynamixel" => {}
+        "feetech" => return super::mock_servo_feetech::run(args),
+        other => anyhow::bail!("--protocol {other:?}: expected dynamixel or feetech"),
+    }
     let ids = parse_ids(&args.ids)?;
-    let model = ServoModel::from_name(&args.model).ok_or_else(|| {
+    let model_name = args.model.as_deref().unwrap_or("xm430-w350");
+    let model = ServoModel::from_name(model_name).ok_or_else(|| {
         let names: Vec<&str> = ServoModel::ALL.iter().map(|m| m.name()).collect();
         anyhow!(
             "unknown servo model {:?}; known: {}",
-            args.model,
+            model_name,
             names.join(", ")
         )
     })?;

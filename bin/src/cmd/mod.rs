@@ -6,6 +6,7 @@ pub mod demo;
 pub mod detect;
 pub mod ids;
 pub mod mock_servo;
+pub mod mock_servo_feetech;
 pub mod model;
 pub mod move_cmd;
 pub mod refit;
