@@ -11,4 +11,5 @@ pub mod model;
 pub mod move_cmd;
 pub mod refit;
 pub mod servo;
+pub mod servo_feetech;
 pub mod sim_study;

@@ -1,5 +1,7 @@
 //! `hips servo`: bring-up and diagnosis of Dynamixel X-series servos on a protocol 2.0 bus
-//! (scan, ping, read, write, torque, reboot), in words for people or as JSON.
+//! (scan, ping, read, write, torque, reboot), in words for people or as JSON. With
+//! `--protocol feetech` the same commands talk to Feetech STS/SCS servos
+//! ([`super::servo_feetech`]).
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -27,32 +29,35 @@ pub struct ServoArgs {
 
 /// The bus to use.
 #[derive(Debug, Args)]
-struct BusArgs {
+pub(super) struct BusArgs {
+    /// Bus protocol: dynamixel (X-series, protocol 2.0) or feetech (STS/SCS, e.g. the SO-101).
+    #[arg(long, default_value = "dynamixel")]
+    pub(super) protocol: String,
     /// Serial port of the U2D2 (or a `hips mock-servo --link` path).
     #[arg(long, default_value = "/dev/ttyUSB0")]
-    port: PathBuf,
+    pub(super) port: PathBuf,
     /// Baud rate (bit/s). New servos ship at 57600.
     #[arg(long, default_value_t = 1_000_000)]
-    baud: u32,
+    pub(super) baud: u32,
     /// Reply timeout per attempt (ms).
     #[arg(long, default_value_t = 34)]
-    timeout_ms: u64,
+    pub(super) timeout_ms: u64,
     /// Extra attempts after a timeout or corrupted reply.
     #[arg(long, default_value_t = 2)]
-    retries: u32,
+    pub(super) retries: u32,
     /// Print JSON instead of text.
     #[arg(long)]
-    json: bool,
+    pub(super) json: bool,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
-enum OnOff {
+pub(super) enum OnOff {
     On,
     Off,
 }
 
 #[derive(Debug, Subcommand)]
-enum ServoCommand {
+pub(super) enum ServoCommand {
     /// Find the servos on the bus, show their state and what control rate the bus allows.
     Scan {
         #[command(flatten)]
@@ -114,6 +119,19 @@ enum ServoCommand {
 
 /// Run the command.
 pub fn run(args: ServoArgs) -> anyhow::Result<()> {
+    let protocol = match &args.command {
+        ServoCommand::Scan { bus, .. }
+        | ServoCommand::Ping { bus, .. }
+        | ServoCommand::Read { bus, .. }
+        | ServoCommand::Write { bus, .. }
+        | ServoCommand::Torque { bus, .. }
+        | ServoCommand::Reboot { bus, .. } => bus.protocol.clone(),
+    };
+    match protocol.as_str() {
+        "dynamixel" => {}
+        "feetech" => return super::servo_feetech::run(args.command),
+        other => bail!("--protocol {other:?}: expected dynamixel or feetech"),
+    }
     match args.command {
         ServoCommand::Scan { bus, ids } => scan(&bus, ids.as_deref()),
         ServoCommand::Ping { bus, ids } => ping(&bus, &ids),
@@ -151,7 +169,7 @@ fn register(name: &str) -> anyhow::Result<Register> {
     })
 }
 
-fn print(bus: &BusArgs, value: &Value, text: &str) {
+pub(super) fn print(bus: &BusArgs, value: &Value, text: &str) {
     if bus.json {
         println!("{value}");
     } else {

@@ -1,0 +1,195 @@
+//! `hips servo --protocol feetech …`: scan, ping, read, write and torque for Feetech STS/SCS
+//! servos (the SO-100/SO-101's STS3215). Each servo's family (and so its byte order) is told
+//! from its model number; EEPROM writes (addresses below 40) are made under the Lock register.
+
+use std::time::Duration;
+
+use anyhow::{anyhow, bail, Context};
+use drivers::dynamixel::LinkOptions;
+use drivers::feetech::alarms::describe_alarm;
+use drivers::feetech::encoding::ByteOrder;
+use drivers::feetech::model::{model_name, Family, Model};
+use drivers::feetech::registers::{self as reg, Register};
+use drivers::feetech::{baud_of_code, FeetechLink};
+use serde_json::json;
+
+use super::ids::parse_ids;
+use super::servo::{print, BusArgs, OnOff, ServoCommand};
+
+/// Run a `hips servo` subcommand on a Feetech bus.
+pub(super) fn run(command: ServoCommand) -> anyhow::Result<()> {
+    match command {
+        ServoCommand::Scan { bus, ids } => scan(&bus, ids.as_deref().unwrap_or("0-253")),
+        ServoCommand::Ping { bus, ids } => scan(&bus, &ids),
+        ServoCommand::Read { bus, ids, register } => read(&bus, &ids, &register),
+        ServoCommand::Write {
+            bus,
+            ids,
+            register,
+            value,
+        } => write(&bus, &ids, &register, value),
+        ServoCommand::Torque { bus, ids, state } => write(
+            &bus,
+            &ids,
+            reg::TORQUE_ENABLE.name,
+            i64::from(matches!(state, OnOff::On)),
+        ),
+        ServoCommand::Reboot { .. } => bail!(
+            "Feetech servos have no reboot instruction: an overload or over-current alarm clears \
+             when torque is turned on again (hips servo torque --protocol feetech --ids ID on), \
+             the others when their cause is gone"
+        ),
+    }
+}
+
+fn open(bus: &BusArgs) -> anyhow::Result<FeetechLink> {
+    let options = LinkOptions {
+        response_timeout: Duration::from_millis(bus.timeout_ms),
+        retries: bus.retries,
+    };
+    FeetechLink::open(&bus.port, bus.baud, options)
+        .with_context(|| format!("opening {} at {} bit/s", bus.port.display(), bus.baud))
+}
+
+/// The family of servo `id`, from its model number read in either byte order.
+fn family(link: &mut FeetechLink, id: u8) -> anyhow::Result<(Family, u16)> {
+    let r = link.read(id, reg::MODEL_NUMBER.address, 2, reg::MODEL_NUMBER.name)?;
+    let bytes = [r.data[0], r.data[1]];
+    for order in [ByteOrder::Little, ByteOrder::Big] {
+        if let Some(m) = Model::from_number(order.word(bytes)) {
+            return Ok((m.family(), m.number()));
+        }
+    }
+    let le = ByteOrder::Little.word(bytes);
+    eprintln!(
+        "warning: servo {id}: unknown model number {le} (0x{le:04X}); treating it as STS (little-endian)"
+    );
+    Ok((Family::Sts, le))
+}
+
+fn register(family: Family, name: &str) -> anyhow::Result<Register> {
+    if let Ok(address) = name.parse::<u8>() {
+        return reg::all(family)
+            .into_iter()
+            .find(|r| r.address == address)
+            .ok_or_else(|| anyhow!("no {} register at address {address}", family.name()));
+    }
+    reg::by_name(family, name).ok_or_else(|| {
+        let names: Vec<&str> = reg::all(family).iter().map(|r| r.name).collect();
+        anyhow!(
+            "unknown {} register {name:?}; known: {}",
+            family.name(),
+            names.join(", ")
+        )
+    })
+}
+
+fn get(link: &mut FeetechLink, id: u8, family: Family, r: Register) -> anyhow::Result<i32> {
+    let reply = link.read(id, r.address, r.size, r.name)?;
+    Ok(r.decode(&reply.data, family.byte_order()))
+}
+
+fn scan(bus: &BusArgs, ids: &str) -> anyhow::Result<()> {
+    let mut link = open(bus)?;
+    let ids = parse_ids(ids)?;
+    let found = link.scan(&ids, Duration::from_millis(bus.timeout_ms.min(10)))?;
+    let mut servos = Vec::new();
+    let mut text = String::new();
+    for p in &found {
+        let (family, number) = family(&mut link, p.id)?;
+        let baud_code = get(&mut link, p.id, family, reg::BAUD_RATE)?;
+        let s = json!({
+            "id": p.id,
+            "model_number": number,
+            "model": model_name(number),
+            "family": family.name(),
+            "baud_code": baud_code,
+            "baud": u8::try_from(baud_code).ok().and_then(baud_of_code),
+            "return_delay_us": get(&mut link, p.id, family, reg::RETURN_DELAY)? * 2,
+            "torque_enable": get(&mut link, p.id, family, reg::TORQUE_ENABLE)?,
+            "present_position": get(&mut link, p.id, family, reg::PRESENT_POSITION)?,
+            "min_position_limit": get(&mut link, p.id, family, reg::MIN_POSITION_LIMIT)?,
+            "max_position_limit": get(&mut link, p.id, family, reg::MAX_POSITION_LIMIT)?,
+            "voltage_v": f64::from(get(&mut link, p.id, family, reg::PRESENT_VOLTAGE)?) / 10.0,
+            "temperature_degc": get(&mut link, p.id, family, reg::PRESENT_TEMPERATURE)?,
+            "alarm_bits": p.alarm,
+            "alarm": describe_alarm(p.alarm),
+        });
+        text.push_str(&format!(
+            "id {:>3}  {:<8} pos {:>5}  limits [{}, {}]  {:>4.1} V  {:>3} degC  torque {}  return delay {} us  alarm: {}\n",
+            s["id"], s["model"].as_str().unwrap_or("?"), s["present_position"], s["min_position_limit"],
+            s["max_position_limit"], s["voltage_v"].as_f64().unwrap_or(0.0), s["temperature_degc"],
+            s["torque_enable"], s["return_delay_us"], s["alarm"].as_str().unwrap_or("?")
+        ));
+        servos.push(s);
+    }
+    if found.is_empty() {
+        text.push_str(&format!(
+            "no Feetech servo answered on {} at {} bit/s; check the servo supply (the USB \
+             adapter does not power the servos), wiring and ids; STS3215 servos ship at 1000000\n",
+            bus.port.display(),
+            bus.baud
+        ));
+    }
+    let value = json!({"port": bus.port.display().to_string(), "baud": bus.baud, "servos": servos});
+    print(bus, &value, &text);
+    Ok(())
+}
+
+fn read(bus: &BusArgs, ids: &str, name: &str) -> anyhow::Result<()> {
+    let mut link = open(bus)?;
+    let mut rows = Vec::new();
+    let mut text = String::new();
+    for id in parse_ids(ids)? {
+        let (family, _) = family(&mut link, id)?;
+        let r = register(family, name)?;
+        let v = get(&mut link, id, family, r)?;
+        text.push_str(&format!(
+            "id {id:>3}  {} ({}) = {v} {}\n",
+            r.name, r.address, r.unit
+        ));
+        rows.push(
+            json!({"id": id, "register": r.name, "address": r.address, "value": v, "unit": r.unit}),
+        );
+    }
+    print(bus, &json!(rows), &text);
+    Ok(())
+}
+
+fn write(bus: &BusArgs, ids: &str, name: &str, value: i64) -> anyhow::Result<()> {
+    let mut link = open(bus)?;
+    let value = i32::try_from(value).with_context(|| format!("value {value}"))?;
+    let mut text = String::new();
+    for id in parse_ids(ids)? {
+        let (family, _) = family(&mut link, id)?;
+        let r = register(family, name)?;
+        if !r.writable {
+            bail!("{} ({}) is read-only", r.name, r.address);
+        }
+        let bytes = r
+            .encode(value, family.byte_order())
+            .ok_or_else(|| anyhow!("{value} does not fit in {} ({} bytes)", r.name, r.size))?;
+        let lock = reg::lock(family);
+        if r.is_eeprom() {
+            link.write(id, lock.address, &[0], lock.name)?;
+        }
+        let result = link.write(id, r.address, &bytes, r.name);
+        if r.is_eeprom() {
+            link.write(id, lock.address, &[1], lock.name)?;
+        }
+        let reply = result?;
+        text.push_str(&format!(
+            "id {id:>3}  {} ({}) <- {value}{}  alarm: {}\n",
+            r.name,
+            r.address,
+            if r.is_eeprom() {
+                " (EEPROM, under Lock)"
+            } else {
+                ""
+            },
+            describe_alarm(reply.alarm)
+        ));
+    }
+    print(bus, &json!({"written": name, "value": value}), &text);
+    Ok(())
+}
