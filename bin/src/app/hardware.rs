@@ -39,6 +39,7 @@ use drivers::camera::{
     open_v4l2_stereo, CameraConfig, PairingConfig, PixelFormat, ReplayCamera, V4l2StereoCamera,
 };
 use drivers::dynamixel::{ArmConfig, Direction, DynamixelArm, FaultAction, JointConfig, Model};
+use drivers::feetech::FeetechArm;
 use drivers::DriverError;
 use hips::camera::CameraModel;
 use hips::chain_kinematics::ChainKinematics;
@@ -85,6 +86,8 @@ pub enum RigArmDriver {
     Mock(Box<SimArm<PaperArm>>),
     /// Dynamixel servos on a serial port.
     Dynamixel(Box<DynamixelArm>),
+    /// Feetech servos on a serial port.
+    Feetech(Box<FeetechArm>),
 }
 
 /// The arm of a rig. Angles in rad, in the nominal chain's convention.
@@ -125,6 +128,7 @@ impl Arm for RigArm {
         match &self.driver {
             RigArmDriver::Mock(a) => a.joint_count(),
             RigArmDriver::Dynamixel(a) => a.joint_count(),
+            RigArmDriver::Feetech(a) => a.joint_count(),
         }
     }
 
@@ -132,6 +136,7 @@ impl Arm for RigArm {
         let q = match &mut self.driver {
             RigArmDriver::Mock(a) => a.read_joints()?,
             RigArmDriver::Dynamixel(a) => a.read_joints()?,
+            RigArmDriver::Feetech(a) => a.read_joints()?,
         };
         self.publish(&q);
         Ok(q)
@@ -152,6 +157,7 @@ impl Arm for RigArm {
         let q = match &mut self.driver {
             RigArmDriver::Mock(a) => a.move_to(goal_rad, timeout)?,
             RigArmDriver::Dynamixel(a) => a.move_to(goal_rad, timeout)?,
+            RigArmDriver::Feetech(a) => a.move_to(goal_rad, timeout)?,
         };
         self.publish(&q);
         Ok(q)
@@ -161,6 +167,7 @@ impl Arm for RigArm {
         match &mut self.driver {
             RigArmDriver::Mock(a) => a.stop()?,
             RigArmDriver::Dynamixel(a) => a.stop()?,
+            RigArmDriver::Feetech(a) => a.stop()?,
         }
         Ok(())
     }
@@ -169,6 +176,7 @@ impl Arm for RigArm {
         match &mut self.driver {
             RigArmDriver::Mock(a) => a.torque_off()?,
             RigArmDriver::Dynamixel(a) => a.torque_off()?,
+            RigArmDriver::Feetech(a) => a.torque_off()?,
         }
         Ok(())
     }
@@ -177,6 +185,7 @@ impl Arm for RigArm {
         match &mut self.driver {
             RigArmDriver::Mock(a) => a.set_stop_token(token),
             RigArmDriver::Dynamixel(a) => a.set_stop_token(token),
+            RigArmDriver::Feetech(a) => a.set_stop_token(token),
         }
     }
 }
@@ -494,6 +503,17 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
             }
             RigArmDriver::Dynamixel(Box::new(arm))
         }
+        ArmDriver::Feetech => {
+            if rig.cameras.driver == CameraDriver::Mock {
+                bail!(
+                    "arm.driver = \"feetech\" with cameras.driver = \"mock\": hardware in the loop \
+                     is built for the Dynamixel paper arm only; use v4l2 or replay cameras"
+                );
+            }
+            let arm =
+                super::feetech_rig::feetech_arm(rig, &kinematics.chain, options.port.as_ref())?;
+            RigArmDriver::Feetech(Box::new(arm))
+        }
     };
 
     let guard = hips::safety::SafetyLimits {
@@ -583,6 +603,7 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
         match rig.arm.driver {
             ArmDriver::Mock => "mock",
             ArmDriver::Dynamixel => "dynamixel",
+            ArmDriver::Feetech => "feetech",
         },
         match (&cameras, rig.cameras.driver) {
             (RigCameras::Oracle(_), _) => "oracle",

@@ -40,6 +40,10 @@ pub fn fit_set(name: &str) -> Result<FitSet> {
     })
 }
 
+/// The SO-101 chain (`presets/so101.urdf`), built in so that `kinematics = "so101"` works from
+/// any folder.
+pub const SO101_URDF: &str = include_str!("../../../presets/so101.urdf");
+
 /// The nominal kinematics of `[arm] kinematics` (preset name, chain `.toml` or `.urdf`), with
 /// the fiducial offset of `[fiducial] offset_mm`. The paper arm's IK keeps the study's 45° tool
 /// pitch; other chains solve for position only.
@@ -49,6 +53,11 @@ pub fn nominal_kinematics(loaded: &LoadedRig) -> Result<ChainKinematics> {
     let (chain, ik) = match spec {
         "paper-arm" => (Chain::paper_arm(), IkOptions::tool_pitch(FRAC_PI_4)),
         "openmanipulator-x" => (Chain::openmanipulator_x(), IkOptions::default()),
+        "so101" => {
+            let chain = Chain::from_urdf_str(SO101_URDF, "base", "gripperframe")
+                .context("arm.kinematics so101: the built-in presets/so101.urdf")?;
+            (chain.with_name("so101"), IkOptions::default())
+        }
         path if path.ends_with(".urdf") => {
             let (Some(base), Some(tip)) = (&rig.arm.urdf_base_link, &rig.arm.urdf_tip_link) else {
                 bail!("arm.kinematics '{path}' is a URDF: set arm.urdf_base_link and arm.urdf_tip_link");
@@ -65,7 +74,7 @@ pub fn nominal_kinematics(loaded: &LoadedRig) -> Result<ChainKinematics> {
             (chain, IkOptions::default())
         }
         other => bail!(
-            "arm.kinematics '{other}': expected a preset (paper-arm, openmanipulator-x) or a \
+            "arm.kinematics '{other}': expected a preset (paper-arm, openmanipulator-x, so101) or a \
              path ending in .toml or .urdf"
         ),
     };
@@ -75,7 +84,7 @@ pub fn nominal_kinematics(loaded: &LoadedRig) -> Result<ChainKinematics> {
         .context("fiducial.offset_mm")?;
     // A servo arm's joint limits are the rig's `[[arm.joints]]` limits within the chain's: the
     // planner, IK and the safety guard then never choose a goal the driver would refuse.
-    if rig.arm.driver == ArmDriver::Dynamixel && rig.arm.joints.len() == chain.dof() {
+    if rig.arm.driver != ArmDriver::Mock && rig.arm.joints.len() == chain.dof() {
         let limits: Vec<(f64, f64)> = chain
             .joints()
             .iter()

@@ -43,15 +43,17 @@ pub enum ArmDriver {
     Mock,
     /// Dynamixel protocol 2.0 servos on a serial port.
     Dynamixel,
+    /// Feetech STS/SCS servos on a serial port (the SO-100/SO-101).
+    Feetech,
 }
 
 /// The arm.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArmSection {
-    /// `mock` or `dynamixel`.
+    /// `mock`, `dynamixel` or `feetech`.
     pub driver: ArmDriver,
-    /// Kinematics: a preset name (`paper-arm`, `openmanipulator-x`) or a path to a chain
+    /// Kinematics: a preset name (`paper-arm`, `openmanipulator-x`, `so101`) or a path to a chain
     /// `.toml` or a `.urdf` file, relative to the rig file.
     pub kinematics: String,
     /// URDF only: base and tip links.

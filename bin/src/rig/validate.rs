@@ -92,6 +92,11 @@ impl Checker<'_> {
 }
 
 /// The baud rates X-series servos support.
+/// Baud rates a Feetech STS/SCS servo can be set to (bit/s).
+pub const FEETECH_BAUDS: &[u32] = &[
+    1_000_000, 500_000, 250_000, 128_000, 115_200, 76_800, 57_600, 38_400,
+];
+
 pub const DYNAMIXEL_BAUDS: &[u32] = &[
     9600, 57_600, 115_200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000,
 ];
@@ -124,6 +129,23 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
         "arm.profile_acceleration_deg_s2",
         arm.profile_acceleration_deg_s2,
     )?;
+    if arm.driver == ArmDriver::Feetech {
+        if !FEETECH_BAUDS.contains(&arm.baud) {
+            let allowed: Vec<String> = FEETECH_BAUDS.iter().map(|b| b.to_string()).collect();
+            return Err(c.err(
+                "arm.baud",
+                arm.baud,
+                &format!("allowed: {}", allowed.join(", ")),
+            ));
+        }
+        if arm.joints.is_empty() {
+            return Err(c.err(
+                "arm.joints",
+                "[]",
+                "a feetech arm needs one [[arm.joints]] entry per joint",
+            ));
+        }
+    }
     if arm.driver == ArmDriver::Dynamixel {
         if !DYNAMIXEL_BAUDS.contains(&arm.baud) {
             let allowed: Vec<String> = DYNAMIXEL_BAUDS.iter().map(|b| b.to_string()).collect();
@@ -322,7 +344,7 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
 /// A rig that drives real servos must say what is safe: without a `[safety]` table it is
 /// refused (the defaults are no workspace box).
 pub fn validate_real_arm(rig: &Rig, has_safety: bool, path: &str) -> Result<(), RigError> {
-    if rig.arm.driver == ArmDriver::Dynamixel && !has_safety {
+    if rig.arm.driver != ArmDriver::Mock && !has_safety {
         return Err(RigError::Value {
             path: path.to_string(),
             field: "safety".into(),

@@ -303,10 +303,11 @@ impl FeetechServo {
         } else if self.block.is_some() && self.pushing_s > 0.0 {
             // Pushing against the block: at the torque limit.
             limit * (target - self.output).signum() as i32
+        } else if self.velocity != 0.0 {
+            // A light arm in free motion: friction, 6 % of the maximum, against the motion.
+            (60 * self.velocity.signum() as i32).clamp(-limit, limit)
         } else {
-            // A light arm: the load follows the output's lag behind the goal.
-            let lag = (target - self.output).clamp(-200.0, 200.0);
-            ((lag * 2.0).round() as i32).clamp(-limit, limit)
+            0
         };
         self.table.set_signed(at::LOAD, 10, load);
         if self.model() == FeetechModel::Sts3215 {
