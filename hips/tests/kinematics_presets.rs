@@ -123,7 +123,9 @@ fn missing_file_names_the_path() {
 }
 
 /// The SO-101 tool point from the spec table (`shared/spec/so101-feetech.md`), composed here
-/// joint by joint with nalgebra, independently of the URDF loader.
+/// joint by joint with nalgebra, independently of the URDF loader. The angles are the URDF's own
+/// rounded values (3.14159, 1.5708), not π: the test must compose what the file says.
+#[allow(clippy::approx_constant)]
 fn so101_tool_by_hand(q: &[f64; 5]) -> nalgebra::Vector3<f64> {
     use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
     let t = |xyz: [f64; 3], rpy: [f64; 3]| {

@@ -281,7 +281,7 @@ mod tests {
         b.push(!b[2..].iter().fold(0u8, |a, x| a.wrapping_add(*x)));
         let mut d = RequestDecoder::new();
         d.feed(&b);
-        d.next().unwrap()
+        d.next_request().unwrap()
     }
 
     #[test]

@@ -99,7 +99,7 @@ impl RequestDecoder {
     }
 
     /// The next complete packet, if any.
-    pub fn next(&mut self) -> Option<Received> {
+    pub fn next_request(&mut self) -> Option<Received> {
         loop {
             let mut i = 0;
             while i + 1 < self.bytes.len() && !(self.bytes[i] == 0xFF && self.bytes[i + 1] == 0xFF)
@@ -148,10 +148,10 @@ mod tests {
         let chk = !body.iter().fold(0u8, |a, b| a.wrapping_add(*b));
         d.feed(&[0x55, 0xFF, 0xFF]);
         d.feed(&body);
-        assert_eq!(d.next(), None);
+        assert_eq!(d.next_request(), None);
         d.feed(&[chk]);
         assert_eq!(
-            d.next(),
+            d.next_request(),
             Some(Received::Request(Request {
                 id: 0xFE,
                 inst: Inst::SyncRead,
@@ -160,6 +160,6 @@ mod tests {
         );
         assert_eq!(status(1, 0, &[]), [0xFF, 0xFF, 0x01, 0x02, 0x00, 0xFC]);
         d.feed(&[0xFF, 0xFF, 0x01, 0x02, 0x01, 0x00]);
-        assert_eq!(d.next(), Some(Received::BadSum { id: 1 }));
+        assert_eq!(d.next_request(), Some(Received::BadSum { id: 1 }));
     }
 }

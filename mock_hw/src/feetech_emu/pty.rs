@@ -239,7 +239,7 @@ fn serve(mut master: File, bus: Arc<Mutex<FeetechBus>>, stop: Arc<AtomicBool>) {
             }
         };
         decoder.feed(&buf[..n]);
-        while let Some(packet) = decoder.next() {
+        while let Some(packet) = decoder.next_request() {
             let replies = lock(&bus).handle(&packet);
             for r in replies {
                 if r.delay > Duration::from_micros(50) {

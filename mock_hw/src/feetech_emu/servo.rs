@@ -184,7 +184,7 @@ impl FeetechServo {
                 self.saved[usize::from(a)] = b;
             }
         }
-        let touches = |a: u8, n: u8| address <= a + n - 1 && a < address + data.len() as u8;
+        let touches = |a: u8, n: u8| address < a + n && a < address + data.len() as u8;
         if touches(at::GOAL, 2) {
             let (lo, hi) = (
                 i32::from(self.table.get16(at::MIN_LIMIT)),
