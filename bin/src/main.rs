@@ -46,6 +46,8 @@ enum Command {
     Move(cmd::move_cmd::Args),
     /// Measure each joint's backlash with the cameras, with a hysteresis plot.
     Backlash(cmd::backlash::Args),
+    /// Rig files from other tools (`from-lerobot`).
+    Rig(cmd::rig_cmd::RigArgs),
 }
 
 fn init_logging(verbose: u8) {
@@ -78,6 +80,7 @@ fn main() -> std::process::ExitCode {
         Command::Refit(args) => cmd::refit::run(args),
         Command::Move(args) => cmd::move_cmd::run(args),
         Command::Backlash(args) => cmd::backlash::run(args),
+        Command::Rig(args) => cmd::rig_cmd::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -10,6 +10,7 @@ pub mod mock_servo_feetech;
 pub mod model;
 pub mod move_cmd;
 pub mod refit;
+pub mod rig_cmd;
 pub mod servo;
 pub mod servo_feetech;
 pub mod sim_study;
