@@ -1,5 +1,7 @@
 //! `hips rig from-lerobot CALIB.json [--port P] --out RIG.toml`: a LeRobot SO-100/SO-101
-//! follower calibration file into a hips rig file (driver `feetech`, kinematics `so101`).
+//! follower calibration file into a hips rig file (driver `feetech`, kinematics `so101`), and
+//! the way back: [`corrected_lerobot`] folds measured joint zero corrections into LeRobot's
+//! homing offsets ([`lerobot_json`] writes the file).
 //!
 //! LeRobot stores, per motor name, `{"id", "drive_mode", "homing_offset", "range_min",
 //! "range_max"}` (counts). What the conversion assumes is printed and written into the rig
@@ -28,6 +30,18 @@ enum RigCommand {
         #[arg(long, default_value = "/dev/ttyACM0")]
         port: String,
         /// The rig file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Fold joint zero corrections (deg, joint convention, the five arm joints in chain order)
+    /// into a LeRobot calibration, for LeRobot's own teleoperation and policies.
+    ToLerobot {
+        /// The LeRobot calibration the arm was set up with.
+        calibration: PathBuf,
+        /// Measured zero corrections, e.g. 1.2,-0.4,0.8,0,2.1 (the corrected angle is q - c).
+        #[arg(long, allow_hyphen_values = true)]
+        zero_corrections_deg: String,
+        /// Where to write the corrected file (e.g. lerobot-calibration.json).
         #[arg(long)]
         out: PathBuf,
     },
@@ -208,6 +222,63 @@ pub fn rig_text(
     (t, assumptions)
 }
 
+/// LeRobot's calibration with joint zero corrections folded in: `corrections_rad[k]` is how far
+/// (rad, joint convention) the measured zero of arm joint `k` lies from the nominal one, so the
+/// corrected joint angle is `q − correction`. Each servo's Homing Offset moves by the same
+/// amount in counts (present = raw − offset), and its recorded range with it, so LeRobot's own
+/// teleoperation and policies run on the corrected zeros. Rounded to whole counts (0.088°).
+pub fn corrected_lerobot(
+    arm: &[LerobotMotor],
+    corrections_rad: &[f64],
+) -> anyhow::Result<Vec<LerobotMotor>> {
+    if arm.len() != corrections_rad.len() {
+        bail!(
+            "{} zero corrections for {} joints",
+            corrections_rad.len(),
+            arm.len()
+        );
+    }
+    arm.iter()
+        .zip(corrections_rad)
+        .zip(ARM_MOTORS)
+        .map(|((m, &d), name)| {
+            if !d.is_finite() {
+                bail!("{name}: zero correction {d} is not finite");
+            }
+            let dir = if m.drive_mode == 1 { -1.0 } else { 1.0 };
+            let shift = (dir * d * COUNTS / std::f64::consts::TAU).round() as i32;
+            let offset = m.homing_offset + shift;
+            if offset.abs() > 2047 {
+                bail!("{name}: the corrected homing offset {offset} is outside ±2047");
+            }
+            let (lo, hi) = (m.range_min - shift, m.range_max - shift);
+            if lo < 0 || hi > 4095 {
+                bail!("{name}: the corrected range [{lo}, {hi}] leaves 0..=4095");
+            }
+            Ok(LerobotMotor {
+                homing_offset: offset,
+                range_min: lo,
+                range_max: hi,
+                ..*m
+            })
+        })
+        .collect()
+}
+
+/// A LeRobot calibration file (JSON) of the arm motors and the gripper.
+pub fn lerobot_json(arm: &[LerobotMotor], gripper: &LerobotMotor) -> String {
+    let motor = |m: &LerobotMotor| {
+        serde_json::json!({"id": m.id, "drive_mode": m.drive_mode, "homing_offset": m.homing_offset,
+            "range_min": m.range_min, "range_max": m.range_max})
+    };
+    let mut map = serde_json::Map::new();
+    for (name, m) in ARM_MOTORS.iter().zip(arm) {
+        map.insert((*name).to_string(), motor(m));
+    }
+    map.insert(GRIPPER.to_string(), motor(gripper));
+    serde_json::to_string_pretty(&Value::Object(map)).unwrap_or_default()
+}
+
 /// Run the command.
 pub fn run(args: RigArgs) -> anyhow::Result<()> {
     match args.command {
@@ -237,6 +308,47 @@ pub fn run(args: RigArgs) -> anyhow::Result<()> {
             for a in assumptions {
                 println!("  - {a}");
             }
+            Ok(())
+        }
+        RigCommand::ToLerobot {
+            calibration,
+            zero_corrections_deg,
+            out,
+        } => {
+            let text = std::fs::read_to_string(&calibration)
+                .with_context(|| format!("reading {}", calibration.display()))?;
+            let (arm, gripper) = parse_lerobot(&text).with_context(|| {
+                format!(
+                    "{}: not a LeRobot SO-100/SO-101 calibration",
+                    calibration.display()
+                )
+            })?;
+            let corrections: Vec<f64> = zero_corrections_deg
+                .split(',')
+                .map(|v| v.trim().parse::<f64>().map(f64::to_radians))
+                .collect::<Result<_, _>>()
+                .with_context(|| {
+                    format!("--zero-corrections-deg {zero_corrections_deg:?}: five numbers")
+                })?;
+            let fixed = corrected_lerobot(&arm, &corrections)?;
+            std::fs::write(&out, lerobot_json(&fixed, &gripper))
+                .with_context(|| format!("writing {}", out.display()))?;
+            for ((name, old), new) in ARM_MOTORS.iter().zip(&arm).zip(&fixed) {
+                println!(
+                    "{name}: homing_offset {} -> {}, range [{}, {}] -> [{}, {}]",
+                    old.homing_offset,
+                    new.homing_offset,
+                    old.range_min,
+                    old.range_max,
+                    new.range_min,
+                    new.range_max
+                );
+            }
+            println!(
+                "wrote {}; write the new homing offsets to the servos with LeRobot (or hips servo write \
+                 --protocol feetech --ids N homing_offset V) before using it",
+                out.display()
+            );
             Ok(())
         }
     }
@@ -273,6 +385,35 @@ mod tests {
         assert!((j[2].min_deg - (-(3126.0 - 2048.0) * 360.0 / 4096.0)).abs() < 1e-3);
         assert!((j[2].max_deg - (2048.0 - 896.0) * 360.0 / 4096.0).abs() < 1e-3);
         assert!((j[0].min_deg - (758.0 - 2048.0) * 360.0 / 4096.0).abs() < 1e-3);
+    }
+
+    /// The joint angle of a servo's raw position under a calibration (rad).
+    fn joint_rad(m: &LerobotMotor, raw: i32) -> f64 {
+        let dir = if m.drive_mode == 1 { -1.0 } else { 1.0 };
+        dir * (f64::from(raw - m.homing_offset) - MID) * std::f64::consts::TAU / COUNTS
+    }
+
+    #[test]
+    fn corrected_offsets_read_back_to_the_measured_zeros() {
+        let (arm, gripper) = parse_lerobot(CALIB).unwrap();
+        let corrections = [0.031, -0.052, 0.047, -0.018, 0.066]; // rad, a few degrees
+        let fixed = corrected_lerobot(&arm, &corrections).unwrap();
+        let text = lerobot_json(&fixed, &gripper);
+        let (back, back_gripper) = parse_lerobot(&text).unwrap();
+        assert_eq!(back, fixed);
+        assert_eq!(back_gripper, gripper);
+        for ((old, new), d) in arm.iter().zip(&back).zip(corrections) {
+            // Where the old calibration read the measured zero (q = d), the new one reads 0.
+            for raw in [900, 2048, 3000] {
+                let err = joint_rad(new, raw) - (joint_rad(old, raw) - d);
+                assert!(
+                    err.abs() <= 0.5 * std::f64::consts::TAU / COUNTS + 1e-12,
+                    "{err}"
+                );
+            }
+        }
+        assert!(corrected_lerobot(&arm, &[0.0; 4]).is_err());
+        assert!(corrected_lerobot(&arm, &[f64::NAN, 0.0, 0.0, 0.0, 0.0]).is_err());
     }
 
     #[test]
