@@ -27,12 +27,14 @@ pub(super) fn run(command: ServoCommand) -> anyhow::Result<()> {
             ids,
             register,
             value,
-        } => write(&bus, &ids, &register, value),
+            force,
+        } => write(&bus, &ids, &register, value, force),
         ServoCommand::Torque { bus, ids, state } => write(
             &bus,
             &ids,
             reg::TORQUE_ENABLE.name,
             i64::from(matches!(state, OnOff::On)),
+            false,
         ),
         ServoCommand::Reboot { .. } => bail!(
             "Feetech servos have no reboot instruction: an overload or over-current alarm clears \
@@ -156,7 +158,7 @@ fn read(bus: &BusArgs, ids: &str, name: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn write(bus: &BusArgs, ids: &str, name: &str, value: i64) -> anyhow::Result<()> {
+fn write(bus: &BusArgs, ids: &str, name: &str, value: i64, force: bool) -> anyhow::Result<()> {
     let mut link = open(bus)?;
     let value = i32::try_from(value).with_context(|| format!("value {value}"))?;
     let mut text = String::new();
@@ -165,6 +167,16 @@ fn write(bus: &BusArgs, ids: &str, name: &str, value: i64) -> anyhow::Result<()>
         let r = register(family, name)?;
         if !r.writable {
             bail!("{} ({}) is read-only", r.name, r.address);
+        }
+        if r.address == reg::GOAL_POSITION.address && !force {
+            let lo = get(&mut link, id, family, reg::MIN_POSITION_LIMIT)?;
+            let hi = get(&mut link, id, family, reg::MAX_POSITION_LIMIT)?;
+            if (lo != 0 || hi != 0) && !(lo..=hi).contains(&value) {
+                bail!(
+                    "servo {id}: goal_position {value} is outside its position limits [{lo}, {hi}] \
+                     (registers 9/11); nothing was written (--force to write it anyway)"
+                );
+            }
         }
         let bytes = r
             .encode(value, family.byte_order())
