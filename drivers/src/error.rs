@@ -185,6 +185,25 @@ pub enum DriverError {
         name: String,
     },
 
+    // ---- Feetech (drivers/src/feetech/) ----
+    /// A Feetech servo reported alarm bits in a status packet. Commanding stops; the other
+    /// servos hold.
+    #[error(
+        "servo {id}: alarm {decoded} (status error byte 0x{bits:02X}) in reply to {what}; \
+         motion stopped and the arm holds. {hint}"
+    )]
+    ServoAlarm {
+        /// Servo id.
+        id: u8,
+        /// Alarm bits (1 voltage, 2 angle sensor, 4 overheat, 8 over-current, 32 overload).
+        bits: u8,
+        /// Decoded bit names.
+        decoded: String,
+        /// The transaction whose reply carried the bits.
+        what: String,
+        /// What to do about it.
+        hint: String,
+    },
     // ---- cameras (drivers/src/camera/) ----
     /// A V4L2 operation on a camera failed; `hint` says what the user can do about it.
     #[error("camera {device}: {what}: {os_error}. {hint}")]
