@@ -193,15 +193,22 @@ pub enum HipsError {
         /// The largest condition number allowed (`IkOptions::singular_condition`).
         limit: f64,
     },
-    /// A commanded pose whose nominal fiducial position lies outside the allowed workspace box;
-    /// refused before anything is sent.
+    /// A commanded pose that puts a point of the arm (a joint origin, the tool or the
+    /// fiducial, nominal kinematics) outside the allowed workspace box; refused before anything
+    /// is sent. Shown in mm and deg; the fields are SI.
     #[error(
-        "goal puts the fiducial at ({:.4}, {:.4}, {:.4}) m, outside the workspace [{:.4}, {:.4}] × [{:.4}, {:.4}] × [{:.4}, {:.4}] m",
-        point_m[0], point_m[1], point_m[2], min_m[0], max_m[0], min_m[1], max_m[1], min_m[2], max_m[2]
+        "the pose [{}] deg puts {point} at ({:.1}, {:.1}, {:.1}) mm, outside the workspace box [{:.1}, {:.1}] × [{:.1}, {:.1}] × [{:.1}, {:.1}] mm",
+        pose_rad.iter().map(|v| format!("{:.2}", v.to_degrees())).collect::<Vec<_>>().join(", "),
+        point_m[0] * 1e3, point_m[1] * 1e3, point_m[2] * 1e3,
+        min_m[0] * 1e3, max_m[0] * 1e3, min_m[1] * 1e3, max_m[1] * 1e3, min_m[2] * 1e3, max_m[2] * 1e3
     )]
     OutsideWorkspace {
-        /// Nominal fiducial position of the goal (m, world).
+        /// Which point left the box: "joint origin 2", "the tool point", "the fiducial".
+        point: String,
+        /// Where it is (m, world).
         point_m: [f64; 3],
+        /// The refused pose (rad).
+        pose_rad: Vec<f64>,
         /// Lower corner of the workspace (m, world).
         min_m: [f64; 3],
         /// Upper corner of the workspace (m, world).

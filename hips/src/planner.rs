@@ -33,6 +33,19 @@ pub trait Kinematics {
     fn lower_limits_rad(&self) -> Option<Vec<f64>> {
         None
     }
+
+    /// Every point of the arm the workspace box must contain at `q` (m, world), named: by
+    /// default the fiducial only. A serial chain adds its moving joint origins and the tool
+    /// point (see [`ChainKinematics`](crate::chain_kinematics::ChainKinematics)).
+    fn guarded_points(
+        &self,
+        q: &[f64],
+    ) -> Result<Vec<(crate::safety::GuardedPoint, Vector3<f64>)>> {
+        Ok(vec![(
+            crate::safety::GuardedPoint::Fiducial,
+            self.fiducial_position(q)?,
+        )])
+    }
 }
 
 /// Where the approach comes from.

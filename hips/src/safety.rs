@@ -1,6 +1,7 @@
 //! A guard between the HIPS loop (or any command) and an [`Arm`]: every goal is checked —
-//! length, finite values, joint limits, and the nominal fiducial position inside a workspace
-//! box — and refused before anything is sent to the arm.
+//! length, finite values, joint limits, and every guarded point of the arm (moving joint
+//! origins, tool, fiducial; nominal kinematics) inside a workspace box — and refused before
+//! anything is sent to the arm.
 //!
 //! Units: joint angles in radians (nominal convention), workspace corners in metres in the
 //! world (arm base) frame. The joint speed limit is not a per-goal check: it bounds the
@@ -64,8 +65,10 @@ impl SafetyLimits {
         Ok(())
     }
 
-    /// Check one goal (rad) against the limits, with `kinematics` giving its nominal fiducial
-    /// position. Nothing is sent anywhere.
+    /// Check one goal (rad) against the limits: its joints within the joint limits and every
+    /// point `kinematics` guards ([`Kinematics::guarded_points`]: for a chain its moving joint
+    /// origins, the tool and the fiducial) inside the box. A refusal names the point, where it
+    /// is (mm) and the pose (deg). Nothing is sent anywhere.
     pub fn check_goal<K: Kinematics>(&self, kinematics: &K, goal_rad: &[f64]) -> Result<()> {
         if goal_rad.len() != self.joint_limits_rad.len() {
             return Err(HipsError::JointCount {
@@ -90,33 +93,52 @@ impl SafetyLimits {
                 });
             }
         }
-        let p = kinematics.fiducial_position(goal_rad)?;
-        let inside =
-            (0..3).all(|k| p[k] >= self.workspace_min_m[k] && p[k] <= self.workspace_max_m[k]);
-        if !inside {
-            return Err(HipsError::OutsideWorkspace {
-                point_m: [p[0], p[1], p[2]],
-                min_m: [
-                    self.workspace_min_m[0],
-                    self.workspace_min_m[1],
-                    self.workspace_min_m[2],
-                ],
-                max_m: [
-                    self.workspace_max_m[0],
-                    self.workspace_max_m[1],
-                    self.workspace_max_m[2],
-                ],
-            });
+        for (point, p) in kinematics.guarded_points(goal_rad)? {
+            if !self.contains(&p) {
+                return Err(HipsError::OutsideWorkspace {
+                    point: point.to_string(),
+                    point_m: [p[0], p[1], p[2]],
+                    pose_rad: goal_rad.to_vec(),
+                    min_m: self.workspace_min_m.into(),
+                    max_m: self.workspace_max_m.into(),
+                });
+            }
         }
         Ok(())
+    }
+
+    /// Whether `p_m` (m, world) is inside the workspace box (edges included).
+    pub fn contains(&self, p_m: &Vector3<f64>) -> bool {
+        (0..3).all(|k| p_m[k] >= self.workspace_min_m[k] && p_m[k] <= self.workspace_max_m[k])
+    }
+}
+
+/// A point of the arm the workspace box must contain, named in a refusal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GuardedPoint {
+    /// The origin of joint `k` (chain order, from 0).
+    JointOrigin(usize),
+    /// The tool point.
+    Tool,
+    /// The fiducial's centre.
+    Fiducial,
+}
+
+impl std::fmt::Display for GuardedPoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::JointOrigin(k) => write!(f, "joint origin {k}"),
+            Self::Tool => write!(f, "the tool point"),
+            Self::Fiducial => write!(f, "the fiducial"),
+        }
     }
 }
 
 impl SafetyLimits {
     /// Check the straight joint-space path from `from_rad` to `to_rad` (what a position-mode
     /// servo arm moves along, all joints starting and ending together) at least once per
-    /// degree of the largest joint motion: every intermediate pose's joints within the limits
-    /// and its nominal fiducial inside the box. The error of a refused pose says which step of
+    /// degree of the largest joint motion: every intermediate pose passes
+    /// [`check_goal`](Self::check_goal). The error of a refused pose says which step of
     /// the path and the joint angles (deg). Nothing is sent anywhere.
     pub fn check_path<K: Kinematics>(
         &self,
@@ -318,7 +340,12 @@ mod tests {
         );
         let e = arm.move_to(&[0.8, 0.0], t).unwrap_err();
         assert!(matches!(e, HipsError::OutsideWorkspace { .. }), "{e}");
-        assert!(e.to_string().contains("0.8000"), "{e}");
+        assert!(
+            e.to_string().contains("(800.0, 0.0, 0.0) mm")
+                && e.to_string().contains("[45.84, 0.00] deg"),
+            "{e}"
+        );
+        assert!(e.to_string().contains("the fiducial"), "{e}");
         let e = arm.move_to(&[f64::NAN, 0.0], t).unwrap_err();
         assert!(e.to_string().contains("goal joint 0"), "{e}");
         let e = arm.move_to(&[0.0], t).unwrap_err();
