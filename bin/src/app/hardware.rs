@@ -101,8 +101,8 @@ pub struct RigArm {
     pub driver: RigArmDriver,
     /// The joint speed moves are commanded with (rad/s).
     pub speed_rad_s: f64,
-    /// Every goal is checked against these (the nominal chain's joint limits and the rig's
-    /// `[safety]` workspace box for the nominal fiducial position) before it is sent.
+    /// Every goal and the straight joint-space path to it (once per degree) are checked against
+    /// these ([`guard_limits`]) before anything is sent.
     pub guard: Option<(ChainKinematics, hips::safety::SafetyLimits)>,
     /// Hardware in the loop: the simulated cameras' view of the arm, set to the joint angles
     /// the real servos report plus these offsets (rad, `[mock]` joint offset errors).
@@ -146,12 +146,9 @@ impl Arm for RigArm {
             limits.check_goal(kinematics, goal_rad)?;
         }
         let from = self.read_joints()?;
-        if let (Some((kinematics, limits)), RigArmDriver::Dynamixel(_)) =
-            (&self.guard, &self.driver)
-        {
-            // A real arm: every degree of the way, before the first byte. (The simulated arm
-            // is checked at the goal only: the mock rig's preplan has moves whose path dips a
-            // few mm past its box's floor limit, which this check finds.)
+        if let Some((kinematics, limits)) = &self.guard {
+            // Every degree of the way, before the first byte, on every rig: the simulated arm
+            // refuses what a real one would.
             limits.check_path(kinematics, &from, goal_rad)?;
         }
         let travel = from
@@ -324,10 +321,22 @@ pub struct SafetyLimits {
     pub torque_off_on_exit: bool,
 }
 
-impl SafetyLimits {
-    /// Whether the tool point `p_m` (m) is inside the workspace box.
-    pub fn contains(&self, p_m: &Vector3<f64>) -> bool {
-        (0..3).all(|k| p_m[k] >= self.workspace_min_m[k] && p_m[k] <= self.workspace_max_m[k])
+/// What every goal and every path of a rig's arm is checked against before a byte is sent:
+/// the nominal chain's joint limits and the rig's `[safety]` workspace box, for the chain's
+/// moving joint origins, tool and fiducial ([`hips::planner::Kinematics::guarded_points`]).
+pub fn guard_limits(
+    kinematics: &ChainKinematics,
+    safety: &SafetyLimits,
+) -> hips::safety::SafetyLimits {
+    hips::safety::SafetyLimits {
+        joint_limits_rad: kinematics
+            .chain
+            .joints()
+            .iter()
+            .map(|j| (j.limits().lower, j.limits().upper))
+            .collect(),
+        workspace_min_m: safety.workspace_min_m,
+        workspace_max_m: safety.workspace_max_m,
     }
 }
 
@@ -620,16 +629,7 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
         }
     };
 
-    let guard = hips::safety::SafetyLimits {
-        joint_limits_rad: kinematics
-            .chain
-            .joints()
-            .iter()
-            .map(|j| (j.limits().lower, j.limits().upper))
-            .collect(),
-        workspace_min_m: safety.workspace_min_m,
-        workspace_max_m: safety.workspace_max_m,
-    };
+    let guard = guard_limits(&kinematics, &safety);
     guard
         .validate()
         .context("the rig's [safety] workspace box or the chain's joint limits")?;

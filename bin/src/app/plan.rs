@@ -3,8 +3,10 @@
 //!
 //! Poses come from [`hips::preplan::generate_preplan`] (Halton candidates in the joint limits,
 //! farthest-point spread over both images and joint space), keeping those where the nominal
-//! FK of the fiducial projects into both nominal images with a margin, inside the safety
-//! workspace, and — for a flat tag whose face direction is known — facing both cameras.
+//! FK of the fiducial projects into both nominal images with a margin, with every guarded point
+//! of the arm (moving joint origins, tool, fiducial) inside the safety workspace, and — for a
+//! flat tag whose face direction is known — facing both cameras. They are then ordered so that
+//! every move between them stays in the box all the way ([`order_by_safe_paths`]).
 
 use std::path::Path;
 
@@ -16,7 +18,7 @@ use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::fit_report::image_size;
-use super::hardware::SafetyLimits;
+use super::hardware::{guard_limits, SafetyLimits};
 
 /// The plan file of a run folder.
 pub const PLAN_FILE: &str = "plan.json";
@@ -115,45 +117,133 @@ pub fn make_plan(
     let facing = settings
         .facing
         .map(|(n, a)| (Vector3::new(n[0], n[1], n[2]).normalize(), a.cos()));
-    let poses = generate_preplan(&options, size, |q| {
-        let p = chain.fiducial_position(q).ok()?;
-        if !safety.contains(&chain.tool_position(q).ok()?) {
-            return None;
-        }
-        if let Some((normal, min_cos)) = facing {
-            let face = chain.world_from_flange(q).ok()?.rotation * normal;
-            if nominal
-                .iter()
-                .any(|c| face.dot(&(c.c - p).normalize()) < min_cos)
-            {
-                return None;
+    let guard = guard_limits(kinematics, safety);
+    let choose = |poses: usize| {
+        let options = PreplanOptions {
+            poses,
+            ..options.clone()
+        };
+        generate_preplan(&options, size, |q| {
+            let p = chain.fiducial_position(q).ok()?;
+            // Every guarded point (moving joint origins, tool, fiducial) inside the box.
+            guard.check_goal(kinematics, q).ok()?;
+            if let Some((normal, min_cos)) = facing {
+                let face = chain.world_from_flange(q).ok()?.rotation * normal;
+                if nominal
+                    .iter()
+                    .any(|c| face.dot(&(c.c - p).normalize()) < min_cos)
+                {
+                    return None;
+                }
             }
-        }
-        if settings.fiducial_radius_m > 0.0 {
-            for axis in 0..3 {
-                for sign in [-1.0, 1.0] {
-                    let mut e = p;
-                    e[axis] += sign * settings.fiducial_radius_m;
-                    for c in nominal {
-                        let q = c.project(&e).ok()?;
-                        if !inside(&q, image_size(c), 0.0) {
-                            return None;
+            if settings.fiducial_radius_m > 0.0 {
+                for axis in 0..3 {
+                    for sign in [-1.0, 1.0] {
+                        let mut e = p;
+                        e[axis] += sign * settings.fiducial_radius_m;
+                        for c in nominal {
+                            let q = c.project(&e).ok()?;
+                            if !inside(&q, image_size(c), 0.0) {
+                                return None;
+                            }
                         }
                     }
                 }
             }
+            let l = nominal[0].project(&p).ok()?;
+            let r = nominal[1].project(&p).ok()?;
+            (inside(&l, image_size(&nominal[0]), settings.image_margin_px)
+                && inside(&r, image_size(&nominal[1]), settings.image_margin_px))
+            .then_some([l, r])
+        })
+        .context("choosing the preplan poses")
+    };
+    // A pose no safe move order reaches is dropped: choose one more and order again, a few
+    // times, before refusing.
+    let mut dropped = Vec::new();
+    let mut nearest_kept: Option<Vec<f64>> = None;
+    for extra in 0..=settings.poses.div_ceil(4) {
+        let poses: Vec<PlannedPose> = choose(settings.poses + extra)?
+            .into_iter()
+            .map(|p| (p.q_rad, p.predicted_px))
+            .collect();
+        let (mut ordered, left) =
+            order_by_safe_paths(poses, |a, b| guard.check_path(kinematics, a, b).is_ok());
+        if ordered.len() >= settings.poses {
+            ordered.truncate(settings.poses);
+            return Ok(ordered);
         }
-        let l = nominal[0].project(&p).ok()?;
-        let r = nominal[1].project(&p).ok()?;
-        (inside(&l, image_size(&nominal[0]), settings.image_margin_px)
-            && inside(&r, image_size(&nominal[1]), settings.image_margin_px))
-        .then_some([l, r])
-    })
-    .context("choosing the preplan poses")?;
-    Ok(poses
-        .into_iter()
-        .map(|p| (p.q_rad, p.predicted_px))
-        .collect())
+        nearest_kept = left.first().and_then(|(q, _)| {
+            ordered
+                .iter()
+                .map(|(k, _)| k)
+                .min_by(|a, b| joint_distance(a, q).total_cmp(&joint_distance(b, q)))
+                .cloned()
+        });
+        dropped = left;
+    }
+    // Why the first dropped pose cannot be reached from its nearest kept pose: the pose and
+    // the point that leaves the box.
+    let why = match (dropped.first(), nearest_kept) {
+        (Some((q, _)), Some(from)) => guard
+            .check_path(kinematics, &from, q)
+            .err()
+            .map(|e| format!("; from the pose nearest it: {e}"))
+            .unwrap_or_default(),
+        _ => String::new(),
+    };
+    bail!(
+        "no order of {} preplan poses keeps every move inside the [safety] workspace box and the joint limits ({} poses cannot be reached safely from the others{why})",
+        settings.poses,
+        dropped.len()
+    )
+}
+
+/// The largest joint difference between two poses (rad).
+fn joint_distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Order the poses so that the straight joint-space path from each to the next passes
+/// `path_ok` (the arm's path check, every degree), and the moves are short: from the first pose
+/// (which stays first; the move to it, from wherever the arm is, is checked when it is made),
+/// always on to the nearest remaining pose (largest joint difference) that can be reached
+/// safely. A pose left over when no remaining pose can be reached safely is put between two
+/// neighbours it can safely go between; a pose that fits nowhere is returned second
+/// (dropped). Farthest-point spreading makes every move of the chosen order a long one, and long
+/// joint-space moves of an arm whose poses are all in the box can sweep through its floor.
+pub fn order_by_safe_paths(
+    mut rest: Vec<PlannedPose>,
+    mut path_ok: impl FnMut(&[f64], &[f64]) -> bool,
+) -> (Vec<PlannedPose>, Vec<PlannedPose>) {
+    if rest.is_empty() {
+        return (rest, Vec::new());
+    }
+    let distance = joint_distance;
+    let mut ordered = vec![rest.remove(0)];
+    loop {
+        let from = &ordered[ordered.len() - 1].0;
+        let mut by_distance: Vec<usize> = (0..rest.len()).collect();
+        by_distance
+            .sort_by(|a, b| distance(from, &rest[*a].0).total_cmp(&distance(from, &rest[*b].0)));
+        match by_distance.into_iter().find(|i| path_ok(from, &rest[*i].0)) {
+            Some(i) => ordered.push(rest.remove(i)),
+            None => break,
+        }
+    }
+    let mut dropped = Vec::new();
+    for pose in rest {
+        let at = (1..ordered.len())
+            .find(|&i| path_ok(&ordered[i - 1].0, &pose.0) && path_ok(&pose.0, &ordered[i].0));
+        match at {
+            Some(i) => ordered.insert(i, pose),
+            None => dropped.push(pose),
+        }
+    }
+    (ordered, dropped)
 }
 
 /// The plan settings of a rig: `poses` poses from `candidates` Halton candidates, 20 px inside
