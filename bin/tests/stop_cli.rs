@@ -288,7 +288,12 @@ fn a_stalled_servo_is_a_protective_stop_naming_the_joint() {
             && err.contains("holding where it is"),
         "{err}"
     );
-    assert!(err.contains("0 of 4 poses are recorded"), "{err}");
+    // Stopped at the first pose that needs the shoulder to move (a pose whose shoulder goal is
+    // within the arrive tolerance of where it is stuck is reached).
+    assert!(
+        err.contains(" of 4 poses are recorded") && !err.contains("4 of 4"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -388,5 +393,48 @@ fn port_lost_mid_calibrate_keeps_every_recorded_sample() {
     assert!(
         err.contains(&format!("{} of 4 poses are recorded", records.len())),
         "{err}"
+    );
+}
+
+#[test]
+fn a_second_signal_turns_torque_off_and_exits_at_once() {
+    let dir = temp_dir("second-signal");
+    let emu = emulator();
+    let rig = rig_file(
+        &dir,
+        &[(
+            "profile_velocity_deg_s = 60.0",
+            "profile_velocity_deg_s = 40.0",
+        )],
+    );
+    let run = dir.join("run");
+    let mut child = calibrate(&rig, emu.pty_path(), &run, &["--oracle"])
+        .spawn()
+        .unwrap();
+    wait_moving(&emu, &mut child, Duration::from_secs(30));
+    assert!(servos(&emu, |s| s.torque_on()).iter().all(|&t| t));
+    // The rig keeps torque on at exit (`torque_off_on_exit = false`): only the second signal
+    // can turn it off. It follows the first before the command has ended.
+    signal(&child, libc::SIGINT);
+    std::thread::sleep(Duration::from_millis(1));
+    let second = Instant::now();
+    signal(&child, libc::SIGTERM);
+    let out = finish(child);
+    let exited = second.elapsed();
+    let err = String::from_utf8_lossy(&out.stderr);
+    println!(
+        "second signal to exit: {:.1} ms",
+        exited.as_secs_f64() * 1e3
+    );
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(
+        err.contains("second signal: turning torque off and exiting"),
+        "{err}"
+    );
+    // At once: well before the first signal's 0.9 s exit deadline.
+    assert!(exited < Duration::from_millis(600), "{exited:?}");
+    assert!(
+        servos(&emu, |s| s.torque_on()).iter().all(|&t| !t),
+        "torque is still on"
     );
 }
