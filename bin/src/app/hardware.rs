@@ -311,9 +311,9 @@ pub struct OpenOptions {
 /// Safety limits of the rig file, in SI.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SafetyLimits {
-    /// Lower corner of the allowed tool workspace (m, arm base frame).
+    /// Lower corner of the allowed workspace of the arm's guarded points (m, arm base frame).
     pub workspace_min_m: Vector3<f64>,
-    /// Upper corner of the allowed tool workspace (m, arm base frame).
+    /// Upper corner of the allowed workspace of the arm's guarded points (m, arm base frame).
     pub workspace_max_m: Vector3<f64>,
     /// Largest joint speed (rad/s).
     pub max_joint_speed_rad_s: f64,
