@@ -156,7 +156,7 @@ mod tests {
         let e = limits.check_goal(&k, &q).unwrap_err();
         match &e {
             HipsError::OutsideWorkspace { point, point_m, .. } => {
-                assert_eq!(point, "joint origin 2");
+                assert_eq!(*point, GuardedPoint::JointOrigin(2));
                 assert!((point_m[2] - 0.35 * 0.6f64.sin()).abs() < 1e-12);
             }
             other => panic!("{other}"),

@@ -203,12 +203,13 @@ pub enum HipsError {
         min_m[0] * 1e3, max_m[0] * 1e3, min_m[1] * 1e3, max_m[1] * 1e3, min_m[2] * 1e3, max_m[2] * 1e3
     )]
     OutsideWorkspace {
-        /// Which point left the box: "joint origin 2", "the tool point", "the fiducial".
-        point: String,
+        /// Which point left the box (shown as "joint origin 2", "the tool point", "the
+        /// fiducial").
+        point: crate::safety::GuardedPoint,
         /// Where it is (m, world).
         point_m: [f64; 3],
         /// The refused pose (rad).
-        pose_rad: Vec<f64>,
+        pose_rad: Box<[f64]>,
         /// Lower corner of the workspace (m, world).
         min_m: [f64; 3],
         /// Upper corner of the workspace (m, world).

@@ -96,9 +96,9 @@ impl SafetyLimits {
         for (point, p) in kinematics.guarded_points(goal_rad)? {
             if !self.contains(&p) {
                 return Err(HipsError::OutsideWorkspace {
-                    point: point.to_string(),
+                    point,
                     point_m: [p[0], p[1], p[2]],
-                    pose_rad: goal_rad.to_vec(),
+                    pose_rad: goal_rad.into(),
                     min_m: self.workspace_min_m.into(),
                     max_m: self.workspace_max_m.into(),
                 });
