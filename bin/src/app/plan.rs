@@ -3,9 +3,12 @@
 //!
 //! Poses come from [`hips::preplan::generate_preplan`] (Halton candidates in the joint limits,
 //! farthest-point spread over both images and joint space), keeping those where the nominal
-//! FK of the fiducial projects into both nominal images with a margin, inside the safety
-//! workspace, and — for a flat tag whose face direction is known — facing both cameras: the
-//! one rule [`hips::visibility::VisibilityPolicy`], which the study's preplan uses too.
+//! FK of the fiducial projects into both nominal images with a margin, with every guarded point
+//! of the arm (moving joint origins, tool, fiducial) inside the safety workspace, and — for a
+//! flat tag whose face direction is known — facing both cameras: the box from the rig's
+//! `[safety]`, the rest the one rule [`hips::visibility::VisibilityPolicy`], which the study's
+//! preplan uses too. They are then ordered so that every move between them stays in the box all
+//! the way ([`order_by_safe_paths`]).
 
 use std::path::Path;
 
@@ -18,7 +21,7 @@ use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::fit_report::image_size;
-use super::hardware::SafetyLimits;
+use super::hardware::{guard_limits, SafetyLimits};
 
 /// The plan file of a run folder.
 pub const PLAN_FILE: &str = "plan.json";
@@ -122,18 +125,110 @@ pub fn make_plan(
     if size.0 == 0 || image_size(&nominal[1]).0 == 0 {
         bail!("the nominal camera models do not give their image size (add it to the model files)");
     }
-    let poses = generate_preplan(&options, size, |q| {
-        pose_in_view(kinematics, nominal, safety, settings, q)
-    })
-    .context("choosing the preplan poses")?;
-    Ok(poses
-        .into_iter()
-        .map(|p| (p.q_rad, p.predicted_px))
-        .collect())
+    let guard = guard_limits(kinematics, safety);
+    let policy = settings.visibility();
+    let choose = |poses: usize| {
+        let options = PreplanOptions {
+            poses,
+            ..options.clone()
+        };
+        generate_preplan(&options, size, |q| {
+            // Every guarded point (moving joint origins, tool, fiducial) inside the box.
+            guard.check_goal(kinematics, q).ok()?;
+            policy.check(chain, nominal, q)
+        })
+        .context("choosing the preplan poses")
+    };
+    // A pose no safe move order reaches is dropped: choose one more and order again, a few
+    // times, before refusing.
+    let mut dropped = Vec::new();
+    let mut nearest_kept: Option<Vec<f64>> = None;
+    for extra in 0..=settings.poses.div_ceil(4) {
+        let poses: Vec<PlannedPose> = choose(settings.poses + extra)?
+            .into_iter()
+            .map(|p| (p.q_rad, p.predicted_px))
+            .collect();
+        let (mut ordered, left) =
+            order_by_safe_paths(poses, |a, b| guard.check_path(kinematics, a, b).is_ok());
+        if ordered.len() >= settings.poses {
+            ordered.truncate(settings.poses);
+            return Ok(ordered);
+        }
+        nearest_kept = left.first().and_then(|(q, _)| {
+            ordered
+                .iter()
+                .map(|(k, _)| k)
+                .min_by(|a, b| joint_distance(a, q).total_cmp(&joint_distance(b, q)))
+                .cloned()
+        });
+        dropped = left;
+    }
+    // Why the first dropped pose cannot be reached from its nearest kept pose: the pose and
+    // the point that leaves the box.
+    let why = match (dropped.first(), nearest_kept) {
+        (Some((q, _)), Some(from)) => guard
+            .check_path(kinematics, &from, q)
+            .err()
+            .map(|e| format!("; from the pose nearest it: {e}"))
+            .unwrap_or_default(),
+        _ => String::new(),
+    };
+    bail!(
+        "no order of {} preplan poses keeps every move inside the [safety] workspace box and the joint limits ({} poses cannot be reached safely from the others{why})",
+        settings.poses,
+        dropped.len()
+    )
 }
 
-/// The rig's visibility rule for one pose `q` (rad): the tool inside the safety box, a flat
-/// tag facing both cameras, the whole fiducial inside both images and its centre
+/// The largest joint difference between two poses (rad).
+fn joint_distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Order the poses so that the straight joint-space path from each to the next passes
+/// `path_ok` (the arm's path check, every degree), and the moves are short: from the first pose
+/// (which stays first; the move to it, from wherever the arm is, is checked when it is made),
+/// always on to the nearest remaining pose (largest joint difference) that can be reached
+/// safely. A pose left over when no remaining pose can be reached safely is put between two
+/// neighbours it can safely go between; a pose that fits nowhere is returned second
+/// (dropped). Farthest-point spreading makes every move of the chosen order a long one, and long
+/// joint-space moves of an arm whose poses are all in the box can sweep through its floor.
+pub fn order_by_safe_paths(
+    mut rest: Vec<PlannedPose>,
+    mut path_ok: impl FnMut(&[f64], &[f64]) -> bool,
+) -> (Vec<PlannedPose>, Vec<PlannedPose>) {
+    if rest.is_empty() {
+        return (rest, Vec::new());
+    }
+    let distance = joint_distance;
+    let mut ordered = vec![rest.remove(0)];
+    loop {
+        let from = &ordered[ordered.len() - 1].0;
+        let mut by_distance: Vec<usize> = (0..rest.len()).collect();
+        by_distance
+            .sort_by(|a, b| distance(from, &rest[*a].0).total_cmp(&distance(from, &rest[*b].0)));
+        match by_distance.into_iter().find(|i| path_ok(from, &rest[*i].0)) {
+            Some(i) => ordered.push(rest.remove(i)),
+            None => break,
+        }
+    }
+    let mut dropped = Vec::new();
+    for pose in rest {
+        let at = (1..ordered.len())
+            .find(|&i| path_ok(&ordered[i - 1].0, &pose.0) && path_ok(&pose.0, &ordered[i].0));
+        match at {
+            Some(i) => ordered.insert(i, pose),
+            None => dropped.push(pose),
+        }
+    }
+    (ordered, dropped)
+}
+
+/// The rig's visibility rule for one pose `q` (rad), as the preplan applies it: every guarded
+/// point inside the safety box and the joint limits, a flat tag facing both cameras, the whole fiducial inside both images and its centre
 /// `settings.image_margin_px` inside the borders. Returns the predicted centre pixels, left
 /// and right, or `None` when the pose fails the rule.
 pub fn pose_in_view(
@@ -143,13 +238,12 @@ pub fn pose_in_view(
     settings: &PlanSettings,
     q: &[f64],
 ) -> Option<[Vector2<f64>; 2]> {
-    let chain = &kinematics.chain;
-    // The workspace box stays the rig's `SafetyLimits`; the core's visibility policy checks
-    // the rest (whole fiducial, facing, margins).
-    if !safety.contains(&chain.tool_position(q).ok()?) {
-        return None;
-    }
-    settings.visibility().check(chain, nominal, q)
+    // Every guarded point inside the rig's `[safety]` box and the joint limits; the core's
+    // visibility policy checks the rest (whole fiducial, facing, margins).
+    guard_limits(kinematics, safety)
+        .check_goal(kinematics, q)
+        .ok()?;
+    settings.visibility().check(&kinematics.chain, nominal, q)
 }
 
 /// The plan settings of a rig: `poses` poses from `candidates` Halton candidates, 20 px inside
@@ -175,5 +269,62 @@ pub fn plan_settings(
         image_margin_px: 20.0,
         facing: rendered_mock_tag.then_some(([-1.0, 0.0, 0.0], 55f64.to_radians())),
         fiducial_radius_m: 0.75 * fiducial_size_m.max(0.0),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::app::mock_rig::default_mock_rig;
+    use crate::app::rig_settings::{nominal_kinematics, nominal_models};
+
+    fn pose(q: f64) -> PlannedPose {
+        (vec![q], [Vector2::zeros(); 2])
+    }
+
+    #[test]
+    fn poses_are_ordered_around_paths_that_leave_the_box_and_unreachable_ones_dropped() {
+        // One joint; a "wall" at 0.5 rad no path may cross, and 2.0 rad reachable from nowhere.
+        let ok = |a: &[f64], b: &[f64]| (a[0] < 0.5) == (b[0] < 0.5) && a[0] != 2.0 && b[0] != 2.0;
+        let poses = vec![pose(0.0), pose(0.9), pose(0.3), pose(2.0), pose(0.1)];
+        let (ordered, dropped) = order_by_safe_paths(poses, ok);
+        let q: Vec<f64> = ordered.iter().map(|p| p.0[0]).collect();
+        // The first stays first; nearest safe next each time; 0.9 is behind the wall.
+        assert_eq!(q, vec![0.0, 0.1, 0.3]);
+        let d: Vec<f64> = dropped.iter().map(|p| p.0[0]).collect();
+        assert_eq!(d, vec![0.9, 2.0]);
+        for w in ordered.windows(2) {
+            assert!(ok(&w[0].0, &w[1].0));
+        }
+        // A leftover that fits between two neighbours is put there.
+        let near = |a: &[f64], b: &[f64]| (a[0] - b[0]).abs() <= 0.25;
+        let (ordered, dropped) =
+            order_by_safe_paths(vec![pose(0.0), pose(0.2), pose(0.4), pose(0.1)], near);
+        let q: Vec<f64> = ordered.iter().map(|p| p.0[0]).collect();
+        assert_eq!(q, vec![0.0, 0.1, 0.2, 0.4]);
+        assert!(dropped.is_empty());
+    }
+
+    #[test]
+    fn every_pose_and_every_move_of_the_mock_rigs_plan_stays_in_the_box() {
+        let loaded = default_mock_rig().unwrap();
+        let kinematics = nominal_kinematics(&loaded).unwrap();
+        let nominal = nominal_models(&loaded).unwrap();
+        let rig = &loaded.rig;
+        let safety = SafetyLimits {
+            workspace_min_m: Vector3::from(rig.safety.workspace_min_mm) / 1000.0,
+            workspace_max_m: Vector3::from(rig.safety.workspace_max_mm) / 1000.0,
+            max_joint_speed_rad_s: 1.0,
+            torque_off_on_exit: false,
+        };
+        let settings = plan_settings(true, 40, 4000, 0.04);
+        let poses = make_plan(&kinematics, &nominal, &safety, &settings).unwrap();
+        assert_eq!(poses.len(), 40);
+        let guard = guard_limits(&kinematics, &safety);
+        for (k, w) in poses.windows(2).enumerate() {
+            guard
+                .check_path(&kinematics, &w[0].0, &w[1].0)
+                .unwrap_or_else(|e| panic!("move {k}: {e}"));
+        }
     }
 }
