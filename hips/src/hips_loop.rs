@@ -728,6 +728,14 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             current = self.move_to(q, &format!("to the final target (move {m})"))?;
         }
         self.models = Some(est.models().clone());
+        // Keep the estimator's final kinematics too (the bundle refits its corrections on the
+        // way): what the final IK used is what later FK (the reported tool position) uses.
+        let final_chain = est.kinematics().chain();
+        if final_chain.is_some() && final_chain != self.active_kinematics().chain() {
+            if let Some(k) = final_chain.and_then(|c| self.kinematics.with_chain(c.clone())) {
+                self.corrected = Some(k);
+            }
+        }
         let predicted = est
             .fits()
             .and_then(|f| predict_target_uncertainty(&estimate.point, f, 0.0).ok());
