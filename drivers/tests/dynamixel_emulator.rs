@@ -541,6 +541,8 @@ fn port_lost_mid_run_errors_in_bounded_time_and_keeps_the_dataset() {
             time_s: i as f64,
             note: String::new(),
             focus: [None, None],
+            left_corners_px: None,
+            right_corners_px: None,
         };
         w.write(&r).unwrap();
         written.push(r);

@@ -10,9 +10,11 @@ use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 
+use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{HipsError, Result};
+use crate::estimate::Observation;
 
 /// Which part of the method a sample belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -51,6 +53,12 @@ pub struct SampleRecord {
     /// ([`single_focus`]).
     #[serde(default, skip_serializing_if = "no_focus")]
     pub focus: [Option<i64>; 2],
+    /// A tag's four corners in the left image (px, the detector's order), when it has them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub left_corners_px: Option<[[f64; 2]; 4]>,
+    /// A tag's four corners in the right image (px, the detector's order), when it has them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub right_corners_px: Option<[[f64; 2]; 4]>,
 }
 
 fn no_focus(f: &[Option<i64>; 2]) -> bool {
@@ -78,6 +86,26 @@ pub fn single_focus(records: &[SampleRecord], path: &Path) -> Result<[Option<i64
 }
 
 impl SampleRecord {
+    /// The observation this record holds (joints read back, pixels and corners; no misses).
+    pub fn observation(&self) -> Observation {
+        let px = |p: Option<[f64; 2]>| p.map(|p| Vector2::new(p[0], p[1]));
+        let corners = |c: Option<[[f64; 2]; 4]>| c.map(|c| c.map(|p| Vector2::new(p[0], p[1])));
+        Observation {
+            joints: self.joints_rad.clone(),
+            pixels: [px(self.left_px), px(self.right_px)],
+            misses: [None, None],
+            corners: [
+                corners(self.left_corners_px),
+                corners(self.right_corners_px),
+            ],
+        }
+    }
+
+    /// The corners of `o` as a record stores them `[left, right]`.
+    pub fn corners_of(o: &Observation) -> [Option<[[f64; 2]; 4]>; 2] {
+        o.corners.map(|c| c.map(|c| c.map(|p| [p.x, p.y])))
+    }
+
     fn check(&self, path: &Path, line: usize) -> Result<()> {
         let bad = |what: &str, value: f64| HipsError::Dataset {
             path: path.display().to_string(),
@@ -99,6 +127,18 @@ impl SampleRecord {
                 for (k, v) in q.iter().enumerate() {
                     if !v.is_finite() {
                         return Err(bad(&format!("{name}[{k}]"), *v));
+                    }
+                }
+            }
+        }
+        for (name, corners) in [
+            ("left_corners_px", self.left_corners_px),
+            ("right_corners_px", self.right_corners_px),
+        ] {
+            for (c, q) in corners.iter().flatten().enumerate() {
+                for (k, v) in q.iter().enumerate() {
+                    if !v.is_finite() {
+                        return Err(bad(&format!("{name}[{c}][{k}]"), *v));
                     }
                 }
             }
@@ -277,6 +317,13 @@ mod tests {
             time_s: i as f64 * 0.5,
             note: String::new(),
             focus: [None, None],
+            left_corners_px: (i % 3 == 1).then_some([
+                [1.5, 2.0],
+                [3.25, 4.0],
+                [5.0, 6.125],
+                [7.0, 8.0],
+            ]),
+            right_corners_px: None,
         }
     }
 
@@ -319,10 +366,16 @@ mod tests {
         for i in 0..5 {
             w.write(&rec(i)).unwrap();
         }
+        let back = read_dataset(&p).unwrap();
+        assert_eq!(back, (0..5).map(rec).collect::<Vec<_>>());
+        // A tag's corners come back into the observation the fits use.
+        let o = back[1].observation();
+        assert_eq!(o.corners[0].unwrap()[1], Vector2::new(3.25, 4.0));
         assert_eq!(
-            read_dataset(&p).unwrap(),
-            (0..5).map(rec).collect::<Vec<_>>()
+            SampleRecord::corners_of(&o),
+            [back[1].left_corners_px, None]
         );
+        assert_eq!(back[0].observation().corners, [None, None]);
     }
 
     #[test]
@@ -376,6 +429,12 @@ mod tests {
         r.joints_rad[1] = f64::NAN;
         let e = w.write(&r).unwrap_err().to_string();
         assert!(e.contains("joints_rad[1]"), "{e}");
+        let mut r = rec(1);
+        if let Some(c) = r.left_corners_px.as_mut() {
+            c[2][1] = f64::INFINITY;
+        }
+        let e = w.write(&r).unwrap_err().to_string();
+        assert!(e.contains("left_corners_px[2][1]"), "{e}");
         assert_eq!(w.len(), 0);
     }
 }

@@ -399,6 +399,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         let mut pixels = [None, None];
         let mut misses = [None, None];
         let mut detections = [None, None];
+        let mut corners = [None, None];
         for (k, image) in [&frame.left.image, &frame.right.image]
             .into_iter()
             .enumerate()
@@ -407,6 +408,9 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
             match self.tracker.find(image, predicted) {
                 Ok(Some(d)) if d.center.iter().all(|x| x.is_finite()) => {
                     pixels[k] = Some(self.centre_of(k, &d));
+                    corners[k] = d
+                        .corners
+                        .filter(|c| c.iter().all(|q| q.iter().all(|x| x.is_finite())));
                     detections[k] = Some(d);
                 }
                 Ok(Some(_)) => misses[k] = Some("detection centre is not finite".into()),
@@ -419,6 +423,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
                 joints,
                 pixels,
                 misses,
+                corners,
             },
             detections,
         ))

@@ -320,6 +320,7 @@ mod placement {
                         joints: q.clone(),
                         pixels: [px(0), px(1)],
                         misses: [None, None],
+                        corners: [None, None],
                     }
                 })
                 .collect();

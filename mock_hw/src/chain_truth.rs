@@ -143,7 +143,7 @@ impl ChainTruth {
         let mut tip = *nominal.tip();
         tip.xyz += moved(n - 1);
         let chain = Chain::new(format!("{} (truth)", nominal.name()), chain_joints, tip)?
-            .with_fiducial(*nominal.fiducial())?
+            .with_fiducial_of(nominal)
             .with_tool(*nominal.tool())?
             .with_tool_axis(nominal.tool_axis().into_inner())?
             .with_down(nominal.down().into_inner())?;

@@ -14,7 +14,7 @@ use hips::kinematics::{Chain, IkOptions, OrientationConstraint};
 use hips::planner::{ApproachDirection, PlannerSettings};
 use nalgebra::Vector3;
 
-use crate::rig::{ArmDriver, LoadedRig, Rig};
+use crate::rig::{ArmDriver, FiducialKind, LoadedRig, Rig};
 
 /// The transition weight policy named by `[hips] weight_policy`: `linear` (the paper),
 /// `constant`, `exponential`, or `TransitionWeights` text (`linear:S`, `const:W`, `exp:G`,
@@ -121,6 +121,11 @@ pub fn nominal_kinematics(loaded: &LoadedRig) -> Result<ChainKinematics> {
     let mut chain = chain
         .with_fiducial(Vector3::new(o[0], o[1], o[2]) / 1000.0)
         .context("fiducial.offset_mm")?;
+    if rig.fiducial.kind == FiducialKind::Apriltag && rig.hips.tag_corners {
+        chain = chain
+            .with_fiducial_corners(tag_corners_m(rig))
+            .context("fiducial: the tag's corners")?;
+    }
     // A servo arm's joint limits are the rig's `[[arm.joints]]` limits within the chain's: the
     // planner, IK and the safety guard then never choose a goal the driver would refuse.
     if rig.arm.driver != ArmDriver::Mock && rig.arm.joints.len() == chain.dof() {
@@ -141,6 +146,19 @@ pub fn nominal_kinematics(loaded: &LoadedRig) -> Result<ChainKinematics> {
             .context("arm.joints[].min_deg/max_deg against the chain's joint limits")?;
     }
     Ok(ChainKinematics::new(chain, ik))
+}
+
+/// A tag's four corners in the flange frame (m): its centre `offset_mm` ± half of `size_mm`
+/// along the rows (`up`) and the columns (`normal × up`), in order around the square. The
+/// directions are checked when the rig is loaded (non-zero, perpendicular).
+fn tag_corners_m(rig: &Rig) -> [Vector3<f64>; 4] {
+    let f = &rig.fiducial;
+    let centre = Vector3::from(f.offset_mm) / 1000.0;
+    let n = Vector3::from(f.normal).normalize();
+    let t = Vector3::from(f.up).normalize();
+    let s = n.cross(&t);
+    let h = 0.5 * f.size_mm / 1000.0;
+    [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(a, b)| centre + h * (a * s + b * t))
 }
 
 /// The nominal camera models of `[cameras]` (left, right), in metres.

@@ -64,6 +64,7 @@ pub fn recording_observer(
                 .filter_map(|(m, s)| m.as_ref().map(|m| format!("{s}: {m}"))),
         );
         let px = |p: Option<Vector2<f64>>| p.map(|p| [p.x, p.y]);
+        let corners = SampleRecord::corners_of(o);
         writer.write(&SampleRecord {
             index,
             phase,
@@ -74,6 +75,8 @@ pub fn recording_observer(
             time_s: started.elapsed().as_secs_f64(),
             note: notes.join("; "),
             focus: e.focus,
+            left_corners_px: corners[0],
+            right_corners_px: corners[1],
         })?;
         if let EventKind::Preplan { index } = e.kind {
             state.preplan_recorded.store(index + 1, Ordering::SeqCst);

@@ -108,15 +108,6 @@ pub fn rig_of_run(rig: Option<&Path>, plan: Option<&Plan>) -> Result<LoadedRig> 
     }
 }
 
-fn observation_of(r: &SampleRecord) -> Observation {
-    let px = |p: Option<[f64; 2]>| p.map(|p| Vector2::new(p[0], p[1]));
-    Observation {
-        joints: r.joints_rad.clone(),
-        pixels: [px(r.left_px), px(r.right_px)],
-        misses: [None, None],
-    }
-}
-
 /// The preplan observations already in a dataset, checked against the plan: record `i` must
 /// be preplan pose `i`.
 fn done_of(records: &[SampleRecord], plan: &Plan, path: &Path) -> Result<Vec<Observation>> {
@@ -140,7 +131,7 @@ fn done_of(records: &[SampleRecord], plan: &Plan, path: &Path) -> Result<Vec<Obs
             );
         }
     }
-    Ok(records.iter().map(observation_of).collect())
+    Ok(records.iter().map(SampleRecord::observation).collect())
 }
 
 fn confirm_motion(hw: &RigHardware, plan: &Plan, start: usize, yes: bool) -> Result<()> {

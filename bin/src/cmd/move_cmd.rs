@@ -13,7 +13,6 @@ use hips::planner::Kinematics;
 use hips::target::Target;
 use hips::target_move::{execute_target_move_with, plan_target_move, MoveMode, MoveReport};
 use hips_bin::record::{self, CORRECTED};
-use nalgebra::Vector2;
 use serde_json::json;
 use vision::apriltag::AprilTagConfig;
 
@@ -90,14 +89,7 @@ fn observations_of(dir: &std::path::Path) -> Result<Option<Vec<Observation>>> {
     let v: Vec<Observation> = records
         .into_iter()
         .filter(|r| r.phase == Phase::Preplan)
-        .map(|r| Observation {
-            joints: r.joints_rad,
-            pixels: [
-                r.left_px.map(|p| Vector2::new(p[0], p[1])),
-                r.right_px.map(|p| Vector2::new(p[0], p[1])),
-            ],
-            misses: [None, None],
-        })
+        .map(|r| r.observation())
         .collect();
     Ok(Some(v))
 }

@@ -8,8 +8,8 @@ use anyhow::{bail, Context, Result};
 use clap::Args as ClapArgs;
 use hips::dataset::{read_dataset, Phase};
 use hips::estimate::{
-    bundle_fit, static_fit, BundleOptions, Corrections, FitOptions, Observation, OutlierRejection,
-    RobustLoss, Sample,
+    bundle_fit, static_fit, BundleOptions, Corrections, FitOptions, OutlierRejection, RobustLoss,
+    Sample,
 };
 use hips::planner::Kinematics;
 use nalgebra::Vector2;
@@ -126,12 +126,7 @@ pub fn run(args: Args) -> Result<()> {
             .fiducial_position(&r.joints_rad)
             .with_context(|| format!("{}: record {}", path.display(), r.index))?;
         used += 1;
-        let px = |p: Option<[f64; 2]>| p.map(|p| Vector2::new(p[0], p[1]));
-        observations.push(Observation {
-            joints: r.joints_rad.clone(),
-            pixels: [px(r.left_px), px(r.right_px)],
-            misses: [None, None],
-        });
+        observations.push(r.observation());
         for (k, px) in [r.left_px, r.right_px].into_iter().enumerate() {
             if let Some(q) = px {
                 samples[k].push(Sample::new(p, Vector2::new(q[0], q[1])));

@@ -437,6 +437,12 @@ pub struct HipsSection {
     /// Off by default: on the mock paper rig the bundle fit's kinematic corrections need the
     /// joint spread of the larger box (README, "What `hips demo` does").
     pub preplan_in_work_volume: bool,
+    /// Fit a tag's four corners too, not only its centre (bundle estimator; on by default):
+    /// they show the flange's orientation, which a single point cannot (on the SO-101 the
+    /// wrist roll's zero and the gripper's offset). They are only as good as
+    /// `fiducial.size_mm`, `offset_mm`, `normal` and `up`: measure the printed tag's black
+    /// square. Off: the centre only.
+    pub tag_corners: bool,
 }
 
 impl Default for HipsSection {
@@ -457,6 +463,7 @@ impl Default for HipsSection {
             work_volume_min_mm: None,
             work_volume_max_mm: None,
             preplan_in_work_volume: false,
+            tag_corners: true,
         }
     }
 }

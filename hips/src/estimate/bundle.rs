@@ -4,7 +4,10 @@
 //! be compared on the same data.
 //!
 //! Residual of camera k at observation i: π_k(P(q_i; δ); x_k) − q_ik (px), with P the
-//! fiducial by the chain corrected by δ (world frame, m). Jacobian blocks: ∂π_k/∂x_k from the
+//! fiducial by the chain corrected by δ (world frame, m). For a tag whose corners the chain
+//! knows ([`Chain::fiducial_corners`]) and the detector gave, each corner adds its residual
+//! the same way ([`crate::estimate::tag_corners`]): the rows of all centres come first, then
+//! the corners'. Jacobian blocks: ∂π_k/∂x_k from the
 //! camera parametrisation and ∂π_k/∂P · ∂P/∂δ from `Chain::fk_param_jacobian`.
 //!
 //! Gauge: the cameras' poses are free, so kinematic corrections that move every fiducial
@@ -21,7 +24,9 @@ use crate::estimate::corrections::{Corrections, DroppedCorrection};
 use crate::estimate::normal_lm::{minimise_normal, NormalProblem, StartError};
 use crate::estimate::observation::Observation;
 use crate::estimate::problem::LmSettings;
+use crate::estimate::rank::{scaled_condition, scaled_svd};
 use crate::estimate::static_fit::FitResult;
+use crate::estimate::tag_corners::{corner_rows, match_corners, CornerMatch};
 use crate::kinematics::{Chain, Perturbation};
 
 /// Which kinematic parameters (indices into `Chain::param_names()`) the bundle fit corrects.
@@ -46,6 +51,9 @@ pub struct BundleOptions {
     pub rank_tolerance: f64,
     /// LM stopping rules.
     pub lm: LmSettings,
+    /// Fit a tag's corners too, where the chain has them and the detector gave them (they
+    /// show the flange's orientation).
+    pub tag_corners: bool,
 }
 
 impl BundleOptions {
@@ -66,6 +74,7 @@ impl Default for BundleOptions {
             kinematics: KinematicSelection::Auto,
             rank_tolerance: 1e-6,
             lm: LmSettings::default(),
+            tag_corners: true,
         }
     }
 }
@@ -113,6 +122,7 @@ struct BundleProblem<'a> {
     kin_idx: Vec<usize>,
     n_cam: [usize; 2],
     x: DVector<f64>,
+    corners: CornerMatch,
 }
 
 const PENALTY_PX: f64 = 1e6;
@@ -128,6 +138,7 @@ impl BundleProblem<'_> {
             .iter()
             .map(|o| o.pixels.iter().filter(|p| p.is_some()).count())
             .sum::<usize>()
+            + corner_rows(&self.corners)
     }
 
     fn perturbation(&self, x: &DVector<f64>) -> Result<Perturbation> {
@@ -177,20 +188,59 @@ impl BundleProblem<'_> {
                         }),
                     None => self.models[cam].project(&p),
                 };
-                match projected {
-                    Ok(pred) => {
-                        r[row] = pred[0] - q[0];
-                        r[row + 1] = pred[1] - q[1];
-                    }
-                    Err(_) => {
-                        r[row] = PENALTY_PX;
-                        r[row + 1] = PENALTY_PX;
-                    }
-                }
+                write_residual(&mut r, row, projected.ok(), &q);
                 row += 2;
             }
         }
+        self.evaluate_corners(&chain, want_jacobian, row, &mut r, &mut j)?;
         Ok((r, j))
+    }
+
+    /// The corners' rows from `row` on (see [`Self::evaluate`]).
+    fn evaluate_corners(
+        &self,
+        chain: &Chain,
+        want_jacobian: bool,
+        mut row: usize,
+        r: &mut DVector<f64>,
+        j: &mut DMatrix<f64>,
+    ) -> Result<()> {
+        let Some(flange) = chain.fiducial_corners() else {
+            return Ok(());
+        };
+        let off = [0, self.n_cam[0]];
+        let koff = self.n_cam[0] + self.n_cam[1];
+        for (o, matched) in self.obs.iter().zip(&self.corners) {
+            if matched.iter().all(Option::is_none) {
+                continue;
+            }
+            let pose = chain.pose(&o.joints)?;
+            for c in 0..4 {
+                let (p, jk) = if want_jacobian {
+                    let (p, jk) = chain.point_param_jacobian_at(&pose, &flange[c]);
+                    (p, Some(jk))
+                } else {
+                    (pose.point(&flange[c]), None)
+                };
+                for cam in 0..2 {
+                    let (Some(order), Some(detected)) = (matched[cam], &o.corners[cam]) else {
+                        continue;
+                    };
+                    let projected = match &jk {
+                        Some(jk) => self.cams[cam]
+                            .project_with_jacobians_into(&p, 1.0, j, row, off[cam])
+                            .map(|(pred, jp)| {
+                                self.write_kinematic_columns(j, row, koff, &jp, jk);
+                                pred
+                            }),
+                        None => self.models[cam].project(&p),
+                    };
+                    write_residual(r, row, projected.ok(), &detected[order[c]]);
+                    row += 2;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// ∂q/∂δ = ∂q/∂P · ∂P/∂δ of the estimated corrections into rows `row`, `row + 1`.
@@ -244,63 +294,31 @@ impl NormalProblem for BundleProblem<'_> {
     }
 }
 
+/// Predicted minus observed pixel into rows `row`, `row + 1`; a point that does not project
+/// costs [`PENALTY_PX`] per coordinate.
+fn write_residual(
+    r: &mut DVector<f64>,
+    row: usize,
+    predicted: Option<Vector2<f64>>,
+    q: &Vector2<f64>,
+) {
+    match predicted {
+        Some(pred) => {
+            r[row] = pred[0] - q[0];
+            r[row + 1] = pred[1] - q[1];
+        }
+        None => {
+            r[row] = PENALTY_PX;
+            r[row + 1] = PENALTY_PX;
+        }
+    }
+}
+
 /// The camera values followed by `n` zeros (the kinematic corrections' start).
 fn padded(x0: &[f64], n: usize) -> DVector<f64> {
     let mut v = x0.to_vec();
     v.resize(x0.len() + n, 0.0);
     DVector::from_vec(v)
-}
-
-/// Column-scaled singular values (min, max) and the V row of the weakest direction.
-fn scaled_svd(j: &DMatrix<f64>) -> (f64, f64, DVector<f64>) {
-    let mut js = j.clone();
-    for mut c in js.column_iter_mut() {
-        let s = c.norm();
-        if s > 0.0 {
-            c /= s;
-        }
-    }
-    let svd = js.svd(false, true);
-    let sv = svd.singular_values;
-    let (mut imin, mut smin, mut smax) = (0, f64::INFINITY, 0.0f64);
-    for (i, s) in sv.iter().enumerate() {
-        if *s < smin {
-            smin = *s;
-            imin = i;
-        }
-        smax = smax.max(*s);
-    }
-    let dir = svd
-        .v_t
-        .map(|v| v.row(imin).transpose())
-        .unwrap_or_else(|| DVector::zeros(j.ncols()));
-    (smin, smax, dir)
-}
-
-/// Condition number of the column-scaled Jacobian from its normal matrix: √(λmax / λmin) of
-/// D⁻¹ JᵀJ D⁻¹, D = √diag(JᵀJ) (the singular values of J's scaled columns, without an SVD
-/// of the m × n matrix).
-fn scaled_condition(jtj: &DMatrix<f64>) -> f64 {
-    let d: Vec<f64> = (0..jtj.nrows())
-        .map(|i| {
-            let s = jtj[(i, i)].sqrt();
-            if s > 0.0 {
-                1.0 / s
-            } else {
-                1.0
-            }
-        })
-        .collect();
-    let scaled = DMatrix::from_fn(jtj.nrows(), jtj.ncols(), |i, k| jtj[(i, k)] * d[i] * d[k]);
-    let ev = scaled.symmetric_eigenvalues();
-    let (lo, hi) = ev.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &e| {
-        (lo.min(e), hi.max(e))
-    });
-    if lo > 0.0 {
-        (hi / lo).sqrt()
-    } else {
-        f64::INFINITY
-    }
 }
 
 fn check_observations(chain: &Chain, observations: &[Observation]) -> Result<()> {
@@ -333,6 +351,7 @@ pub fn bundle_fit(
     let mut x0: Vec<f64> = cams[0].values().iter().copied().collect();
     x0.extend(cams[1].values().iter());
     let n_kin = chain.param_count();
+    let corners = match_corners(chain, &models, observations, options.tag_corners);
     let problem = BundleProblem {
         chain,
         obs: observations,
@@ -341,6 +360,7 @@ pub fn bundle_fit(
         kin_idx: (0..n_kin).collect(),
         n_cam,
         x: padded(&x0, n_kin),
+        corners,
     };
     let (_, j_all) = problem.evaluate(true)?;
     let names = chain.param_names();
@@ -460,6 +480,13 @@ fn solve(
     x0.extend(cams[1].values().iter());
     x0.extend(kin0.iter());
     let models = [cams[0].model(), cams[1].model()];
+    let mut start_correction = DVector::zeros(chain.param_count());
+    for (k, &i) in kin_idx.iter().enumerate() {
+        start_correction[i] = kin0[k];
+    }
+    let start_chain =
+        chain.with_perturbation(&Perturbation::from_vector(chain.dof(), &start_correction)?)?;
+    let corners = match_corners(&start_chain, &models, observations, options.tag_corners);
     let problem = BundleProblem {
         chain,
         obs: observations,
@@ -468,6 +495,7 @@ fn solve(
         kin_idx: kin_idx.clone(),
         n_cam,
         x: DVector::from_vec(x0),
+        corners,
     };
     let n = cam_cols + kin_idx.len();
     let m = problem.rows();

@@ -40,6 +40,7 @@ fn observe(truth: &Chain, poses: &[Vec<f64>]) -> Vec<Observation> {
                 joints: q.clone(),
                 pixels: [cams[0].project(&p).ok(), cams[1].project(&p).ok()],
                 misses: [None, None],
+                corners: [None, None],
             }
         })
         .collect()
@@ -105,6 +106,12 @@ fn so101_setup() -> (Chain, [CameraModel; 2]) {
         .with_tool_axis(-nalgebra::Vector3::y())
         .unwrap()
         .with_fiducial(nalgebra::Vector3::new(0.0, 0.05, 0.045))
+        .unwrap()
+        // The rig's 30 mm tag facing +z, rows along +y (any order around the square).
+        .with_fiducial_corners(
+            [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+                .map(|(a, b)| nalgebra::Vector3::new(0.015 * a, 0.05 + 0.015 * b, 0.045)),
+        )
         .unwrap();
     let cam = |side: &str| {
         crate::camera::ModelFile::read(format!("{dir}/models/so101-{side}.cahvor"))
@@ -145,10 +152,27 @@ fn so101_observations(
             .filter_map(|m| m.project(&f).ok().filter(in_image))
             .collect();
         if px.len() == 2 {
-            out.push(Observation::stereo(q, px[0], px[1]));
+            // The corners as a detector would list them: its own start and direction.
+            let pose = truth.pose(&q).unwrap();
+            let corners = truth.fiducial_corners().unwrap();
+            let seen = |m: &CameraModel| {
+                let c: Vec<Vector2<f64>> = corners
+                    .iter()
+                    .map(|c| m.project(&pose.point(c)).unwrap())
+                    .collect();
+                Some([c[2], c[1], c[0], c[3]])
+            };
+            let corners = [seen(&cams[0]), seen(&cams[1])];
+            out.push(Observation::stereo(q, px[0], px[1]).with_corners(corners));
         }
     }
     out
+}
+
+fn without_corners(obs: Vec<Observation>) -> Vec<Observation> {
+    obs.into_iter()
+        .map(|o| o.with_corners([None, None]))
+        .collect()
 }
 
 /// Pixel distance, in each camera, between the tool point of `fit` (its chain and models) and
@@ -208,7 +232,8 @@ fn so101_zero_offsets_and_lateral_origins_are_recovered_without_leaving_along_th
 }
 
 #[test]
-fn so101_gripper_offset_and_wrist_roll_zero_are_one_to_a_single_fiducial() {
+fn so101_gripper_offset_and_wrist_roll_zero_are_one_to_a_single_fiducial_but_not_to_a_tags_corners()
+{
     // The gripper body 3 mm off where the URDF puts it (tag and jaws move together): a turn of
     // the wrist roll's zero with the fiducial kept in place explains the fiducial exactly, so
     // the fit cannot tell them apart, and the tool point 67 mm from the tag is off.
@@ -216,11 +241,31 @@ fn so101_gripper_offset_and_wrist_roll_zero_are_one_to_a_single_fiducial() {
     let mut d = Perturbation::zero(5);
     d.tip_xyz = nalgebra::Vector3::new(-2.1, 1.2, -1.8) * 1e-3;
     let truth = nominal.with_perturbation(&d).unwrap();
-    let obs = so101_observations(&nominal, &truth, &cams, 40, 5);
+    let with = so101_observations(&nominal, &truth, &cams, 40, 5);
+    let obs = without_corners(with.clone());
     let options = BundleOptions::with_corrections(&nominal, &Corrections::All).unwrap();
     let b = bundle_fit(&nominal, &obs, [&cams[0], &cams[1]], &options).unwrap();
     assert!(b.rms_px[0] < 1e-4 && b.rms_px[1] < 1e-4, "{:?}", b.rms_px);
     assert!(b.dropped.iter().any(|c| c.name.starts_with("tip.origin")));
     let held = so101_observations(&nominal, &truth, &cams, 10, 6);
     assert!(worst_tool_px(&b, &truth, &cams, &held) > 1.0);
+    // The tag's corners show the flange's orientation: the gripper's offset is kept and the
+    // tool point found, whatever order the detector lists them in.
+    let c = bundle_fit(&nominal, &with, [&cams[0], &cams[1]], &options).unwrap();
+    assert!(c.rms_px[0] < 1e-4 && c.rms_px[1] < 1e-4, "{:?}", c.rms_px);
+    let tips = |r: &BundleResult| {
+        r.kinematic_names
+            .iter()
+            .filter(|n| n.starts_with("tip.origin"))
+            .count()
+    };
+    assert!(tips(&c) > tips(&b), "{:?}", c.kinematic_names);
+    assert!(worst_tool_px(&c, &truth, &cams, &held) < 1e-3);
+    // Turned off, the corners are not used.
+    let off = BundleOptions {
+        tag_corners: false,
+        ..options
+    };
+    let b2 = bundle_fit(&nominal, &with, [&cams[0], &cams[1]], &off).unwrap();
+    assert!(worst_tool_px(&b2, &truth, &cams, &held) > 1.0);
 }

@@ -15,9 +15,11 @@ pub mod normal_lm;
 pub mod observation;
 pub mod online;
 pub mod problem;
+mod rank;
 pub mod robust;
 pub mod sample;
 pub mod static_fit;
+pub mod tag_corners;
 pub mod weights;
 
 #[cfg(test)]

@@ -1,5 +1,5 @@
-//! [`Observation`]: one stop of the arm as the estimators see it — the joints read back and the
-//! fiducial pixel in each camera. Written here, below both the estimators and the HIPS loop
+//! [`Observation`]: one stop of the arm as the estimators see it — the joints read back, the
+//! fiducial pixel in each camera and, for a tag, its four corners. Written here, below both the estimators and the HIPS loop
 //! (which re-exports it), so neither depends on the other.
 
 use nalgebra::Vector2;
@@ -16,6 +16,11 @@ pub struct Observation {
     pub pixels: [Option<Vector2<f64>>; 2],
     /// Why a camera gave no pixel (tracker error text), per camera.
     pub misses: [Option<String>; 2],
+    /// A tag's four corner pixels per camera (px), in the detector's order; `None` for a
+    /// fiducial without corners (a blob, the oracle) or where it was not seen. The bundle fit
+    /// uses them with [`crate::kinematics::Chain::fiducial_corners`] to see the flange's
+    /// orientation, which a single point cannot show.
+    pub corners: [Option<[Vector2<f64>; 4]>; 2],
 }
 
 impl Observation {
@@ -25,7 +30,14 @@ impl Observation {
             joints,
             pixels: [Some(left_px), Some(right_px)],
             misses: [None, None],
+            corners: [None, None],
         }
+    }
+
+    /// The same observation with the tag's corner pixels `[left, right]` (px).
+    pub fn with_corners(mut self, corners: [Option<[Vector2<f64>; 4]>; 2]) -> Self {
+        self.corners = corners;
+        self
     }
 
     /// Refuse non-finite joints or pixels; `index` names the observation in the error.
@@ -41,6 +53,17 @@ impl Observation {
                 if let Some((c, x)) = q.iter().enumerate().find(|(_, x)| !x.is_finite()) {
                     return Err(HipsError::NotFinite {
                         what: format!("observation {index} camera {k} pixel[{c}]"),
+                        value: *x,
+                    });
+                }
+            }
+        }
+        for (k, corners) in self.corners.iter().enumerate() {
+            let Some(corners) = corners else { continue };
+            for (c, q) in corners.iter().enumerate() {
+                if let Some(x) = q.iter().find(|x| !x.is_finite()) {
+                    return Err(HipsError::NotFinite {
+                        what: format!("observation {index} camera {k} corner {c}"),
                         value: *x,
                     });
                 }

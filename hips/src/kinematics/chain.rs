@@ -188,6 +188,7 @@ pub struct Chain {
     tip: Origin,
     tip_iso: Isometry3<f64>,
     fiducial: Vector3<f64>,
+    fiducial_corners: Option<[Vector3<f64>; 4]>,
     tool: Vector3<f64>,
     tool_axis: Unit<Vector3<f64>>,
     down: Unit<Vector3<f64>>,
@@ -243,6 +244,7 @@ impl Chain {
             tip_iso: tip.isometry(),
             tip,
             fiducial: Vector3::zeros(),
+            fiducial_corners: None,
             tool: Vector3::zeros(),
             tool_axis: Vector3::x_axis(),
             down: -Vector3::z_axis(),
@@ -253,6 +255,25 @@ impl Chain {
     pub fn with_fiducial(mut self, fiducial_m: Vector3<f64>) -> Result<Self> {
         self.fiducial = finite_point(fiducial_m, "fiducial")?;
         Ok(self)
+    }
+
+    /// The same chain with a square tag's four corners at `corners_m` in the flange frame (m),
+    /// in order around the square (either way round: the bundle fit matches them to a
+    /// detector's corners, see [`crate::estimate::bundle`]).
+    pub fn with_fiducial_corners(mut self, corners_m: [Vector3<f64>; 4]) -> Result<Self> {
+        for (i, c) in corners_m.iter().enumerate() {
+            finite_point(*c, &format!("fiducial corner {i}"))?;
+        }
+        self.fiducial_corners = Some(corners_m);
+        Ok(self)
+    }
+
+    /// The same chain with the fiducial point and corners of `other` (e.g. a corrected chain
+    /// read from a URDF, given the fiducial of the nominal one).
+    pub fn with_fiducial_of(mut self, other: &Chain) -> Self {
+        self.fiducial = other.fiducial;
+        self.fiducial_corners = other.fiducial_corners;
+        self
     }
 
     /// The same chain with other joint limits (rad, `(lower, upper)` per joint, base first),
@@ -335,6 +356,11 @@ impl Chain {
     /// The fiducial point in the flange frame (m).
     pub fn fiducial(&self) -> &Vector3<f64> {
         &self.fiducial
+    }
+
+    /// A square tag's corners in the flange frame (m), if the fiducial is one.
+    pub fn fiducial_corners(&self) -> Option<&[Vector3<f64>; 4]> {
+        self.fiducial_corners.as_ref()
     }
 
     /// The tool point in the flange frame (m).

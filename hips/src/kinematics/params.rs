@@ -16,6 +16,7 @@
 use nalgebra::{DVector, Matrix3xX, Vector3};
 
 use super::chain::Chain;
+use super::fk::ChainPose;
 use crate::error::{HipsError, Result};
 
 /// A change of a chain's kinematic parameters (added to the nominal values).
@@ -172,8 +173,18 @@ impl Chain {
         q: &[f64],
         point_in_flange: &Vector3<f64>,
     ) -> Result<(Vector3<f64>, Matrix3xX<f64>)> {
-        let n = self.dof();
         let pose = self.pose(q)?;
+        Ok(self.point_param_jacobian_at(&pose, point_in_flange))
+    }
+
+    /// [`point_param_jacobian`](Self::point_param_jacobian) at a pose already computed (one
+    /// FK for several points of the flange, e.g. a tag's corners).
+    pub fn point_param_jacobian_at(
+        &self,
+        pose: &ChainPose,
+        point_in_flange: &Vector3<f64>,
+    ) -> (Vector3<f64>, Matrix3xX<f64>) {
+        let n = self.dof();
         let p = pose.point(point_in_flange);
         let mut jac = Matrix3xX::zeros(self.param_count());
         for i in 0..n {
@@ -183,11 +194,11 @@ impl Chain {
         let r_last = pose.world_from_joint[n - 1].rotation.to_rotation_matrix();
         jac.fixed_view_mut::<3, 3>(0, 3 * n)
             .copy_from(r_last.matrix());
-        let jq = self.position_jacobian_at(&pose, &p);
+        let jq = self.position_jacobian_at(pose, &p);
         for i in 0..n {
             jac.set_column(3 * (n + 1) + i, &jq.column(i));
         }
-        Ok((p, jac))
+        (p, jac)
     }
 }
 

@@ -115,7 +115,7 @@ impl Chain {
                 ),
             });
         }
-        Ok(c.with_fiducial(*nominal.fiducial())?
+        Ok(c.with_fiducial_of(nominal)
             .with_tool(*nominal.tool())?
             .with_tool_axis(nominal.tool_axis().into_inner())?
             .with_down(nominal.down().into_inner())?

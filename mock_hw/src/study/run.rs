@@ -393,6 +393,7 @@ pub fn run_study<S: FiducialSensor>(
                 joints: s.reading,
                 pixels: [Some(px[0]), Some(px[1])],
                 misses: [None, None],
+                corners: [None, None],
             });
         }
     }

@@ -125,6 +125,7 @@ fn online_bundle_estimates_link_corrections_and_places_the_tool() {
             joints: s.reading,
             pixels: [Some(px[0]), Some(px[1])],
             misses: [None, None],
+            corners: [None, None],
         });
     }
     let b = preplan_bundle(&setup, &obs, &setup.nominal_cameras).unwrap();
