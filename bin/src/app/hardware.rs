@@ -52,7 +52,7 @@ use mock_hw::{MockError, OracleStereo, SimArm, SimClock, SimStereo, TruthHandle}
 use nalgebra::Vector3;
 use vision::VisionError;
 
-use super::mock_hardware::{mock_parts, mock_scene, OracleQueue};
+use super::mock_hardware::{mock_parts, mock_scene, oracle_corners, OracleQueue};
 pub use super::mock_hardware::{MockTruth, OracleCameras, TruthArm};
 pub use super::rig_cameras::{open_v4l2_cameras, RigCameras};
 use super::rig_settings::{loop_settings, nominal_kinematics, nominal_models};
@@ -479,6 +479,7 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
                         rig.hips.pixel_sigma_px,
                         rig.mock.seed,
                     )?,
+                    corners: oracle_corners(rig, &t, &kinematics)?,
                     truth: t,
                     queue: queue.clone(),
                     sequence: 0,

@@ -23,12 +23,15 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector2, Vector3};
 use super::hardware::{arm_speed_rad_s, HardwareError};
 use crate::rig::{FiducialKind, Rig};
 
+/// What the oracle saw of the fiducial in one image: its centre and, for a tag, its corners.
+pub(super) type OracleSeen = (Vector2<f64>, Option<[Vector2<f64>; 4]>);
+
 /// What the oracle cameras measured for the last pair, waiting for the oracle tracker.
-pub(super) type OracleQueue = Arc<Mutex<VecDeque<Option<Vector2<f64>>>>>;
+pub(super) type OracleQueue = Arc<Mutex<VecDeque<Option<OracleSeen>>>>;
 
 pub(super) fn lock_queue(
     q: &OracleQueue,
-) -> std::sync::MutexGuard<'_, VecDeque<Option<Vector2<f64>>>> {
+) -> std::sync::MutexGuard<'_, VecDeque<Option<OracleSeen>>> {
     match q.lock() {
         Ok(g) => g,
         Err(poisoned) => poisoned.into_inner(),
@@ -37,12 +40,33 @@ pub(super) fn lock_queue(
 
 /// Oracle "cameras": each capture projects the truth fiducial with the truth cameras (plus
 /// noise) and hands the two pixels to the paired [`RigTracker::Oracle`]; the frames are 1×1
-/// placeholders. For fast tests and the paper's measurement model (no images).
+/// placeholders. For fast tests and the paper's measurement model (no images). With a tag's
+/// scene, its four corners too, each with its own noise from a second stream (the centres'
+/// noise stays the draws it was without corners).
 pub struct OracleCameras {
     pub(super) oracle: OracleStereo<CameraModel>,
     pub(super) truth: MockTruth,
     pub(super) queue: OracleQueue,
     pub(super) sequence: u64,
+    /// The scene the rendering cameras would draw (where the tag's corners are), and the noise
+    /// of the corners; `None`: centres only.
+    pub(super) corners: Option<(mock_hw::SceneFn, OracleStereo<CameraModel>)>,
+}
+
+impl OracleCameras {
+    /// The tag's corners, seen by both cameras (noisy), or `None` (no tag scene, or a corner
+    /// outside an image).
+    fn corners_seen(&mut self) -> Option<[[Vector2<f64>; 4]; 2]> {
+        let (scene, oracle) = self.corners.as_mut()?;
+        let fiducial = scene(&self.truth.handle.link_angles()).fiducial?;
+        let mut out = [[Vector2::zeros(); 4]; 2];
+        for (c, p) in fiducial.corners().iter().enumerate() {
+            let seen = oracle.observe(p)?;
+            out[0][c] = seen[0];
+            out[1][c] = seen[1];
+        }
+        Some(out)
+    }
 }
 
 impl StereoCamera for OracleCameras {
@@ -51,11 +75,13 @@ impl StereoCamera for OracleCameras {
     fn capture(&mut self) -> Result<StereoFrame, HardwareError> {
         let p = self.truth.fiducial_position()?;
         let seen = self.oracle.observe(&p);
+        let corners = self.corners_seen();
         {
             let mut q = lock_queue(&self.queue);
             q.clear();
-            q.push_back(seen.map(|s| s[0]));
-            q.push_back(seen.map(|s| s[1]));
+            for k in 0..2 {
+                q.push_back(seen.map(|s| (s[k], corners.map(|c| c[k]))));
+            }
         }
         self.truth.clock.advance(Duration::from_millis(33));
         let frame = |sequence| Frame {
@@ -252,6 +278,27 @@ fn table(down: Vector3<f64>) -> Background {
         point: Vector3::zeros(),
         normal: down,
     }
+}
+
+/// Where the oracle cameras take a tag's corners from: the scene the rendering cameras would
+/// draw and a second noise stream (seed `mock.seed ^ 0xc0e7`, σ `hips.pixel_sigma_px`);
+/// `None` (centres only) for a fiducial that is not a tag36h11 tag.
+pub(super) fn oracle_corners(
+    rig: &Rig,
+    truth: &MockTruth,
+    kinematics: &ChainKinematics,
+) -> Result<Option<(mock_hw::SceneFn, OracleStereo<CameraModel>)>> {
+    let f = &rig.fiducial;
+    if f.kind != FiducialKind::Apriltag || !f.family.eq_ignore_ascii_case("tag36h11") {
+        return Ok(None);
+    }
+    let scene = mock_scene(rig, truth.clone(), kinematics)?;
+    let noise = OracleStereo::new(
+        truth.cameras.clone(),
+        rig.hips.pixel_sigma_px,
+        rig.mock.seed ^ 0xc0e7,
+    )?;
+    Ok(Some((scene, noise)))
 }
 
 /// The scene of a mock rig: the tag on its plate at the flange (the paper arm: printed face

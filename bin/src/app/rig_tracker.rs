@@ -41,10 +41,10 @@ impl FiducialTracker for RigTracker {
                 let seen = lock_queue(q)
                     .pop_front()
                     .ok_or(HardwareError::OracleEmpty)?;
-                seen.map(|center| Detection {
+                seen.map(|(center, corners)| Detection {
                     id: None,
                     center,
-                    corners: None,
+                    corners,
                     margin: f64::INFINITY,
                 })
             }

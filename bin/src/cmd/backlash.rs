@@ -166,10 +166,9 @@ pub fn run(args: Args) -> Result<()> {
         Some(h) => vec![h.iter().map(|d| d.to_radians()).collect::<Vec<f64>>()],
         None => working.clone(),
     };
-    // The oracle cameras give the tag's centre only, no corners: predict from the centre.
-    let corners = !matches!(hw.cameras, RigCameras::Oracle(_));
+    // A tag's corners (the rendering cameras' detector and the oracle cameras both give them).
     let tag = match (rig.fiducial.kind, settings.facing) {
-        (FiducialKind::Apriltag, Some((n, _))) if corners => Some(TagGeometry {
+        (FiducialKind::Apriltag, Some((n, _))) => Some(TagGeometry {
             side_m: rig.fiducial.size_mm / 1000.0,
             normal_flange: Vector3::new(n[0], n[1], n[2]),
         }),

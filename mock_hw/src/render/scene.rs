@@ -43,6 +43,15 @@ pub struct Fiducial {
 }
 
 impl Fiducial {
+    /// The corners of a tag's black square (m, world), in order around it: centre ∓ half the
+    /// side along the columns (`s_axis`) and the rows (`t_axis`). For a disc, the corners of
+    /// the square around it.
+    pub fn corners(&self) -> [Vector3<f64>; 4] {
+        let h = 0.5 * self.size_m;
+        [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+            .map(|(a, b)| self.center + h * (a * self.s_axis + b * self.t_axis))
+    }
+
     /// Half the side of the square plate (m): the tag's white border plus a margin, or twice the
     /// disc radius.
     pub fn plate_half_width_m(&self) -> f64 {
