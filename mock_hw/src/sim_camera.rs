@@ -14,6 +14,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::clock::SimClock;
 use crate::error::MockError;
+use crate::render::post::blur;
 use crate::render::{Exposure, RayModel, Renderer, Scene};
 use crate::sim_arm::TruthHandle;
 
@@ -34,6 +35,9 @@ pub struct SimStereo<M: RayModel> {
     rng: ChaCha8Rng,
     fail_captures: BTreeSet<usize>,
     captures: usize,
+    /// Per camera: the blurred static image and the renderer's static generation it was made
+    /// from. Only the regions of interest change between frames, so only they are blurred anew.
+    blurred_static: [Option<(u64, Vec<f64>)>; 2],
 }
 
 impl<M: RayModel> SimStereo<M> {
@@ -59,6 +63,7 @@ impl<M: RayModel> SimStereo<M> {
             rng: ChaCha8Rng::seed_from_u64(seed),
             fail_captures: BTreeSet::new(),
             captures: 0,
+            blurred_static: [None, None],
         }
     }
 
@@ -80,9 +85,24 @@ impl<M: RayModel> SimStereo<M> {
     }
 
     fn frame(&mut self, camera: usize, scene: &Scene) -> Frame {
-        let (w, h) = self.renderers[camera].model().image_size();
-        let reflectance = self.renderers[camera].render(scene);
-        let image = self.exposure.apply(&reflectance, w, h, &mut self.rng);
+        let renderer = &mut self.renderers[camera];
+        let (w, h) = renderer.model().image_size();
+        let (reflectance, rois) = renderer.render_with_rois(scene);
+        let generation = renderer.static_generation();
+        let sigma = self.exposure.blur_sigma_px;
+        let base = match self.blurred_static[camera].take() {
+            Some((g, b)) if g == generation => b,
+            _ => blur(
+                &renderer.static_reflectance(),
+                w as usize,
+                h as usize,
+                sigma,
+            ),
+        };
+        let image = self
+            .exposure
+            .apply_changed(&reflectance, w, h, &base, &rois, &mut self.rng);
+        self.blurred_static[camera] = Some((generation, base));
         Frame {
             image,
             timestamp: self.clock.now(),
@@ -180,6 +200,57 @@ mod tests {
             s += d;
         }
         sx / s
+    }
+
+    #[test]
+    fn frames_are_the_whole_render_and_exposure_to_the_bit() {
+        // What the pair keeps between frames (rays, the blurred background) changes nothing:
+        // each frame is a fresh renderer's image through `Exposure::apply`, the same draws.
+        let clock = SimClock::new();
+        let mut arm = SimArm::new(Slider, SimArmConfig::ideal(1), clock.clone()).unwrap();
+        let settings = RenderSettings::default();
+        let model = || Pinhole::new(200.0, (64, 48));
+        let scene_at = |q: &[f64]| Scene {
+            fiducial: Some(Fiducial {
+                center: Slider.fiducial_position(q).unwrap_or_default(),
+                s_axis: Vector3::x(),
+                t_axis: Vector3::y(),
+                size_m: 0.04,
+                pattern: FiducialPattern::Disc,
+            }),
+            board: None,
+            background: Some(crate::render::Background {
+                point: Vector3::new(0.0, 0.0, 0.9),
+                normal: Vector3::new(0.0, 0.3, -1.0).normalize(),
+            }),
+            sky: 0.7,
+        };
+        let exposure = Exposure::default();
+        let mut cams = SimStereo::new(
+            [
+                Renderer::new(model(), settings),
+                Renderer::new(model(), settings),
+            ],
+            exposure,
+            arm.truth_handle(),
+            Box::new(scene_at),
+            clock,
+            9,
+        );
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let mut moved = 0;
+        for q in [0.0, 0.3, 0.31, -0.4] {
+            arm.move_to(&[q], Duration::from_secs(10)).unwrap();
+            let frame = cams.capture().unwrap();
+            let scene = scene_at(&[q]);
+            for image in [&frame.left.image, &frame.right.image] {
+                let reflectance = Renderer::new(model(), settings).render(&scene);
+                let expected = exposure.apply(&reflectance, 64, 48, &mut rng);
+                assert_eq!(image.as_raw(), expected.as_raw(), "q = {q}");
+            }
+            moved += usize::from(dark_centroid_x(&frame.left.image) > 40.0);
+        }
+        assert_eq!(moved, 2, "the disc moved with the arm (q = 0.3 and 0.31)");
     }
 
     #[test]

@@ -5,6 +5,8 @@ use image::GrayImage;
 use rand::Rng;
 use rand_distr::StandardNormal;
 
+use super::raster::Roi;
+
 /// How the sensor turns reflectance into pixel values.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Exposure {
@@ -72,12 +74,103 @@ pub fn blur(values: &[f64], w: usize, h: usize, sigma_px: f64) -> Vec<f64> {
     out
 }
 
+/// [`blur`] of `values` where they differ from an image whose blur is `base_blurred` only
+/// inside `changed`: `base_blurred` with the pixels within the kernel's reach of a changed
+/// region blurred again, the same sums in the same order, so the result is [`blur`]'s to the
+/// bit. `base_blurred` must be `w·h` values, else the whole image is blurred.
+pub fn blur_changed(
+    values: &[f64],
+    w: usize,
+    h: usize,
+    sigma_px: f64,
+    base_blurred: &[f64],
+    changed: &[Roi],
+) -> Vec<f64> {
+    if sigma_px <= 0.0 || !sigma_px.is_finite() || w == 0 || h == 0 {
+        return values.to_vec();
+    }
+    if base_blurred.len() != w * h || values.len() != w * h {
+        return blur(values, w, h, sigma_px);
+    }
+    let k = gaussian_kernel(sigma_px);
+    let r = k.len() / 2;
+    let mut out = base_blurred.to_vec();
+    let horizontal = |x: usize, y: usize| {
+        let mut s = 0.0;
+        for (i, kv) in k.iter().enumerate() {
+            let xx = (x as i64 + i as i64 - r as i64).clamp(0, w as i64 - 1) as usize;
+            s += kv * values[y * w + xx];
+        }
+        s
+    };
+    for roi in changed {
+        // Output pixels the region reaches, and the rows of the first pass they read.
+        let (x0, x1) = (
+            (roi.x0 as usize).saturating_sub(r),
+            (roi.x1 as usize + r).min(w - 1),
+        );
+        let (y0, y1) = (
+            (roi.y0 as usize).saturating_sub(r),
+            (roi.y1 as usize + r).min(h - 1),
+        );
+        if x0 > x1 || y0 > y1 {
+            continue;
+        }
+        let (t0, t1) = (y0.saturating_sub(r), (y1 + r).min(h - 1));
+        let cols = x1 - x0 + 1;
+        let mut tmp = vec![0.0; cols * (t1 - t0 + 1)];
+        for y in t0..=t1 {
+            for x in x0..=x1 {
+                tmp[(y - t0) * cols + (x - x0)] = horizontal(x, y);
+            }
+        }
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let mut s = 0.0;
+                for (i, kv) in k.iter().enumerate() {
+                    let yy = (y as i64 + i as i64 - r as i64).clamp(0, h as i64 - 1) as usize;
+                    s += kv * tmp[(yy - t0) * cols + (x - x0)];
+                }
+                out[y * w + x] = s;
+            }
+        }
+    }
+    out
+}
+
 impl Exposure {
     /// Expose a `w × h` reflectance image into an 8-bit image, drawing noise from `rng`.
     pub fn apply<R: Rng>(&self, reflectance: &[f64], w: u32, h: u32, rng: &mut R) -> GrayImage {
         let blurred = blur(reflectance, w as usize, h as usize, self.blur_sigma_px);
+        self.sense(&blurred, w, h, rng)
+    }
+
+    /// [`Self::apply`] for a reflectance image that differs only inside `changed` from one whose
+    /// blur is `base_blurred` ([`blur_changed`]); the same image to the bit, and the same draws.
+    pub fn apply_changed<R: Rng>(
+        &self,
+        reflectance: &[f64],
+        w: u32,
+        h: u32,
+        base_blurred: &[f64],
+        changed: &[Roi],
+        rng: &mut R,
+    ) -> GrayImage {
+        let blurred = blur_changed(
+            reflectance,
+            w as usize,
+            h as usize,
+            self.blur_sigma_px,
+            base_blurred,
+            changed,
+        );
+        self.sense(&blurred, w, h, rng)
+    }
+
+    /// Gain, black level, noise and clipping of a blurred reflectance image.
+    fn sense<R: Rng>(&self, blurred: &[f64], w: u32, h: u32, rng: &mut R) -> GrayImage {
         let mut img = GrayImage::new(w, h);
-        for (p, r) in img.pixels_mut().zip(blurred) {
+        for (p, r) in img.pixels_mut().zip(blurred.iter().copied()) {
             let mut v = self.black_dn + r * (self.gain_dn - self.black_dn);
             if self.noise_sigma_dn > 0.0 {
                 let n: f64 = rng.sample(StandardNormal);
@@ -107,6 +200,47 @@ mod tests {
         assert!((mean_in - mean_out).abs() < 1e-12);
         assert!(b[2 * w + 9] > 0.2 && b[2 * w + 9] < 0.5);
         assert!(b[2 * w + 10] > 0.5 && b[2 * w + 10] < 0.8);
+    }
+
+    #[test]
+    fn blurring_only_the_changed_regions_gives_the_whole_blur_to_the_bit() {
+        let (w, h) = (40, 30);
+        let base: Vec<f64> = (0..w * h).map(|i| ((i * 37) % 11) as f64 / 10.0).collect();
+        let mut now = base.clone();
+        // Two regions drawn anew, one on the image's edge, one overlapping it.
+        let rois = [
+            Roi {
+                x0: 0,
+                y0: 3,
+                x1: 6,
+                y1: 9,
+            },
+            Roi {
+                x0: 5,
+                y0: 8,
+                x1: 20,
+                y1: 29,
+            },
+        ];
+        for roi in &rois {
+            for y in roi.y0..=roi.y1 {
+                for x in roi.x0..=roi.x1 {
+                    now[y as usize * w + x as usize] = ((x * 7 + y * 3) % 5) as f64 / 4.0;
+                }
+            }
+        }
+        for sigma in [0.6, 1.3] {
+            let base_blurred = blur(&base, w, h, sigma);
+            let whole = blur(&now, w, h, sigma);
+            assert_eq!(blur_changed(&now, w, h, sigma, &base_blurred, &rois), whole);
+            // A changed pixel left out of the regions shows (the test can fail).
+            let mut other = now.clone();
+            other[25 * w + 35] = 0.5;
+            assert_ne!(
+                blur_changed(&other, w, h, sigma, &base_blurred, &rois),
+                blur(&other, w, h, sigma)
+            );
+        }
     }
 
     #[test]

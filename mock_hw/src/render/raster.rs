@@ -5,7 +5,9 @@
 //! with a margin) are supersampled; elsewhere either one ray per pixel or a flat value is used.
 //! Outside the regions of interest only the background and the sky can be seen, and the camera
 //! does not move, so those single-ray values are traced once and kept until the background
-//! changes.
+//! changes. For the same reason a sub-pixel's ray never changes: each is unprojected through
+//! the model the first time a region of interest covers it and kept (the CAHVOR unprojection,
+//! an iteration, was a quarter of a rendered study's time); the images are the same to the bit.
 
 use nalgebra::{Vector2, Vector3};
 
@@ -116,11 +118,22 @@ struct StaticImage {
     values: Vec<f64>,
 }
 
-/// Renders scenes for one camera model; keeps the image of the static background.
+/// Most sub-pixel rays a renderer keeps (48 bytes each: 640 × 480 at 3 × 3 is 2.8 M, 133 MB of
+/// address space, of which only the pages the regions of interest touched are ever used).
+const MAX_KEPT_RAYS: usize = 1 << 24;
+
+/// Renders scenes for one camera model; keeps the image of the static background and the rays
+/// of the sub-pixels it has traced.
 pub struct Renderer<M: RayModel> {
     model: M,
     settings: RenderSettings,
     static_image: Option<StaticImage>,
+    /// How many times the static image was traced (changes when the background does).
+    static_generation: u64,
+    /// Sub-pixel rays, `[origin, direction]`: all zeros not traced yet, NaN where the model has
+    /// no ray (a direction is a unit vector, never zero). Empty until first needed, and when
+    /// the image has more sub-pixels than [`MAX_KEPT_RAYS`].
+    rays: Vec<[f64; 6]>,
 }
 
 impl<M: RayModel> Renderer<M> {
@@ -130,7 +143,71 @@ impl<M: RayModel> Renderer<M> {
             model,
             settings,
             static_image: None,
+            static_generation: 0,
+            rays: Vec::new(),
         }
+    }
+
+    /// Changes whenever the static image (what is drawn outside the regions of interest) does:
+    /// what a cache of something computed from [`Self::static_reflectance`] compares.
+    pub fn static_generation(&self) -> u64 {
+        self.static_generation
+    }
+
+    /// What this renderer draws outside the regions of interest (row-major reflectance, `w·h`
+    /// values) for the background and sky of the last scene rendered: the kept single-ray image,
+    /// or the flat value.
+    pub fn static_reflectance(&self) -> Vec<f64> {
+        let (w, h) = self.model.image_size();
+        let n = (w * h) as usize;
+        match (self.settings.outside, &self.static_image) {
+            (Outside::Flat(v), _) => vec![v; n],
+            (Outside::SingleSample, Some(s)) => s.values.clone(),
+            (Outside::SingleSample, None) => vec![0.0; n],
+        }
+    }
+
+    /// The ray of sub-pixel `(i, j)` of pixel `(x, y)` at `n × n` sub-pixels, from the kept rays
+    /// or traced and kept.
+    fn sub_pixel_ray(
+        &mut self,
+        x: u32,
+        y: u32,
+        i: u32,
+        j: u32,
+        n: u32,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let q = Vector2::new(
+            f64::from(x) - 0.5 + (f64::from(i) + 0.5) / f64::from(n),
+            f64::from(y) - 0.5 + (f64::from(j) + 0.5) / f64::from(n),
+        );
+        let (w, h) = self.model.image_size();
+        let count = w as usize * h as usize * (n * n) as usize;
+        if count > MAX_KEPT_RAYS {
+            return self.model.ray(&q);
+        }
+        if self.rays.len() != count {
+            // Zeroed memory: the pages are only mapped when a region of interest reaches them.
+            self.rays = vec![[0.0; 6]; count];
+        }
+        let idx = ((y as usize * w as usize + x as usize) * n as usize + j as usize) * n as usize
+            + i as usize;
+        let kept = self.rays[idx];
+        if kept == [0.0; 6] {
+            let ray = self.model.ray(&q);
+            self.rays[idx] = match ray {
+                Some((o, d)) => [o.x, o.y, o.z, d.x, d.y, d.z],
+                None => [f64::NAN; 6],
+            };
+            return ray;
+        }
+        if kept[3].is_nan() {
+            return None;
+        }
+        Some((
+            Vector3::new(kept[0], kept[1], kept[2]),
+            Vector3::new(kept[3], kept[4], kept[5]),
+        ))
     }
 
     /// The camera model.
@@ -151,17 +228,13 @@ impl<M: RayModel> Renderer<M> {
         out
     }
 
-    fn supersampled(&self, scene: &Scene, x: u32, y: u32) -> f64 {
+    fn supersampled(&mut self, scene: &Scene, x: u32, y: u32) -> f64 {
         let n = self.settings.supersample.max(1);
         let mut sum = 0.0;
         let mut count = 0u32;
         for j in 0..n {
             for i in 0..n {
-                let q = Vector2::new(
-                    f64::from(x) - 0.5 + (f64::from(i) + 0.5) / f64::from(n),
-                    f64::from(y) - 0.5 + (f64::from(j) + 0.5) / f64::from(n),
-                );
-                if let Some((o, d)) = self.model.ray(&q) {
+                if let Some((o, d)) = self.sub_pixel_ray(x, y, i, j, n) {
                     sum += scene.shade(&o, &d);
                     count += 1;
                 }
@@ -206,10 +279,17 @@ impl<M: RayModel> Renderer<M> {
             sky: backdrop.sky,
             values,
         });
+        self.static_generation += 1;
     }
 
     /// Reflectance image of `scene` (row-major, `w·h` values in 0…1).
     pub fn render(&mut self, scene: &Scene) -> Vec<f64> {
+        self.render_with_rois(scene).0
+    }
+
+    /// [`Self::render`], also returning the regions of interest drawn: outside them the image
+    /// is [`Self::static_reflectance`].
+    pub fn render_with_rois(&mut self, scene: &Scene) -> (Vec<f64>, Vec<Roi>) {
         let (w, h) = self.model.image_size();
         let rois = self.rois(scene);
         if self.settings.outside == Outside::SingleSample {
@@ -233,7 +313,7 @@ impl<M: RayModel> Renderer<M> {
                 };
             }
         }
-        out
+        (out, rois)
     }
 }
 
