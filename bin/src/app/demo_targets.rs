@@ -12,7 +12,7 @@ use hips::planner::Kinematics;
 use mock_hw::oracle::inside_image;
 use mock_hw::render::RayModel;
 use mock_hw::study::paper_target_grid;
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 
 use super::hardware::{MockTruth, TruthArm};
 use crate::rig::Rig;
@@ -73,6 +73,74 @@ pub fn demo_targets(rig: &Rig) -> DemoTargets {
         candidates,
         kind: "work-volume target",
     }
+}
+
+/// The pose a run on a mock rig starts from and (a chain arm) goes through between placements
+/// (rad): the paper arm's folded start, else `[mock] start_deg` (zeros when it does not fit).
+pub fn start_pose_rad(rig: &Rig, dof: usize) -> Vec<f64> {
+    if rig.arm.kinematics.trim() == "paper-arm" {
+        vec![0.0, -0.3, 1.2, 0.3]
+    } else if rig.mock.start_deg.len() == dof {
+        rig.mock.start_deg.iter().map(|d| d.to_radians()).collect()
+    } else {
+        vec![0.0; dof]
+    }
+}
+
+/// Which targets a run places the tool on.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TargetChoice {
+    /// These candidate indices, each of which must be usable.
+    Indices(Vec<usize>),
+    /// This many, spread over the usable candidates ([`choose`]).
+    Count(usize),
+}
+
+/// The chosen targets of a mock rig: candidate indices and, per target, its position (m,
+/// world) and its cue — the truth projection in both images, what a person clicking it would
+/// give. `start` is the arm's start pose (rad, [`start_pose_rad`]).
+pub fn chosen_targets(
+    rig: &Rig,
+    kinematics: &ChainKinematics,
+    truth: &MockTruth,
+    start: &[f64],
+    choice: &TargetChoice,
+) -> Result<(Vec<usize>, Vec<(Vector3<f64>, [Vector2<f64>; 2])>)> {
+    let DemoTargets {
+        candidates: grid,
+        kind,
+    } = demo_targets(rig);
+    let normal = Vector3::from(rig.fiducial.normal);
+    let standoff_m = rig.hips.approach_distance_mm / 1000.0;
+    let ok = |i: usize| {
+        grid.get(i)
+            .is_some_and(|t| usable(t, kinematics, truth, start, standoff_m, normal))
+    };
+    let indices = match choice {
+        TargetChoice::Count(n) => choose(grid.len(), *n, ok)?,
+        TargetChoice::Indices(v) => {
+            if let Some(i) = v.iter().find(|i| !ok(**i)) {
+                bail!(
+                    "{kind} {i} is not in 0..{}, out of reach or not seen by both cameras",
+                    grid.len()
+                );
+            }
+            v.clone()
+        }
+    };
+    let mut targets = Vec::with_capacity(indices.len());
+    for &i in &indices {
+        let target = grid[i];
+        let cue = match (
+            truth.cameras[0].pixel(&target),
+            truth.cameras[1].pixel(&target),
+        ) {
+            (Some(l), Some(r)) => [l, r],
+            _ => bail!("{kind} {i} does not project into both cameras"),
+        };
+        targets.push((target, cue));
+    }
+    Ok((indices, targets))
 }
 
 /// The approach pitch of the nominal IK (rad), if it has one.

@@ -15,6 +15,7 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use hips::camera::CameraModel;
 use hips::chain_kinematics::ChainKinematics;
+use hips::hardware::Arm;
 use hips::planner::take_up_waypoint;
 use hips::preplan::{generate_preplan, PreplanOptions};
 use hips::visibility::VisibilityPolicy;
@@ -22,7 +23,7 @@ use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::fit_report::image_size;
-use super::hardware::{guard_limits, SafetyLimits};
+use super::hardware::{guard_limits, RigHardware, SafetyLimits};
 use crate::rig::Rig;
 
 /// The plan file of a run folder.
@@ -311,6 +312,42 @@ pub fn plan_settings(
         backlash_takeup_rad: 0.0,
         work_volume_m: None,
     }
+}
+
+/// The preplan settings of a rig: [`plan_settings`] with the rig's tag face, backlash take-up
+/// and preplan volume ([`preplan_volume_m`]).
+pub fn rig_plan_settings(
+    rig: &Rig,
+    kinematics: &ChainKinematics,
+    rendered_mock_tag: bool,
+    poses: usize,
+    candidates: usize,
+) -> PlanSettings {
+    plan_settings(
+        rendered_mock_tag,
+        poses,
+        candidates,
+        rig.fiducial.size_mm / 1000.0,
+    )
+    .with_tag_normal(rig.fiducial.normal)
+    .with_backlash_takeup(rig.hips.backlash_takeup_deg.to_radians())
+    .with_work_volume(preplan_volume_m(rig, kinematics))
+}
+
+/// [`make_plan`] for an opened rig, from where its arm stands now: poses of the arm's own
+/// configuration family.
+pub fn plan_from_here(hw: &mut RigHardware, settings: &PlanSettings) -> Result<Vec<PlannedPose>> {
+    let start = hw
+        .arm
+        .read_joints()
+        .context("reading the joints before planning the preplan")?;
+    make_plan(
+        &hw.kinematics,
+        &hw.nominal_models,
+        &hw.safety,
+        settings,
+        Some(&start),
+    )
 }
 
 /// The volume a rig's preplan covers (min, max corners, world m) when it asks for it

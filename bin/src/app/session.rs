@@ -11,9 +11,9 @@ use std::time::Instant;
 use anyhow::{anyhow, Context, Result};
 use hips::camera::CameraModel;
 use hips::dataset::{DatasetWriter, Phase, SampleRecord};
-use hips::estimate::EstimatorKind;
+use hips::estimate::{EstimatorKind, FitResult};
 use hips::hardware::Arm;
-use hips::hips_loop::{EventKind, ObservationEvent, Observer};
+use hips::hips_loop::{ApproachReport, EventKind, ObservationEvent, Observer};
 use hips::planner::{take_up_waypoint, Kinematics};
 use hips::target::Target;
 use hips::target_move::{execute_target_move, plan_target_move, MoveMode, MoveReport};
@@ -157,7 +157,7 @@ fn scoring_observer(
 /// models, solve the IK of its active kinematics (corrected after a bundle fit, else nominal),
 /// move there subdivided; through `home` first when given. Returns the truth tool error against
 /// `target` (mm) and the move's report.
-fn place(
+pub fn place(
     l: &mut RigLoop,
     truth: &MockTruth,
     cue: &[Vector2<f64>; 2],
@@ -240,28 +240,7 @@ pub fn run_demo(
         [e[0].len(), e[1].len()]
     };
     let fits = l.static_fit().context("the Static fit")?;
-    // With the bundle estimator, what `hips calibrate` does next: the bundle fit of both
-    // cameras and the arm's kinematic corrections, whose corrected chain `hips move --models
-    // DIR` computes with (its Static moves and its On-Line start). With the camera estimator, or
-    // a bundle fit that fails, Static stays eq. 1 with the nominal IK, as `hips move` without a
-    // `kinematics.urdf`.
-    let bundle = match l.settings.estimator {
-        EstimatorKind::Bundle => Some(l.bundle_fit()),
-        EstimatorKind::Camera => None,
-    };
-    let static_rms_px = match bundle {
-        None => [fits[0].rms_px, fits[1].rms_px],
-        Some(Ok(b)) => {
-            if let Some(r) = recorder {
-                r.set_chain(hips_bin::record::CORRECTED, &b.chain);
-            }
-            b.rms_px
-        }
-        Some(Err(e)) => {
-            tracing::warn!("bundle fit: {e}; Static HIPS uses the eq. 1 models and nominal IK");
-            [fits[0].rms_px, fits[1].rms_px]
-        }
-    };
+    let static_rms_px = rig_calibration_fit(l, &fits, recorder);
     let static_models = l
         .models()
         .cloned()
@@ -270,28 +249,7 @@ pub fn run_demo(
         r.camera_models(&static_models);
     }
     if let Some(h) = home {
-        // Back to the start the way the preplan came (each of its legs was checked inside the
-        // box), so the placements below start from there.
-        let takeup = l.settings.planner.backlash_takeup_rad;
-        let lower = l.kinematics.lower_limits_rad();
-        for k in (0..poses.len()).rev() {
-            // Leg k−1 → k went through its take-up waypoint: come back the same way.
-            let back: Vec<Vec<f64>> = match k.checked_sub(1) {
-                Some(j) => take_up_waypoint(&poses[j], &poses[k], takeup, lower.as_deref())
-                    .into_iter()
-                    .chain([poses[j].clone()])
-                    .collect(),
-                None => take_up_waypoint(h, &poses[k], takeup, lower.as_deref())
-                    .into_iter()
-                    .chain([h.to_vec()])
-                    .collect(),
-            };
-            for q in &back {
-                l.arm
-                    .move_to(q, l.settings.move_timeout)
-                    .with_context(|| format!("retracing the preplan to its start (pose {k})"))?;
-            }
-        }
+        retrace_preplan(l, poses, h)?;
     }
     let preplan_samples = preplan
         .iter()
@@ -314,13 +272,8 @@ pub fn run_demo(
                 .unwrap_or_else(|poisoned| poisoned.into_inner());
             [e[0].len(), e[1].len()]
         };
-        let report = hips_bin::record::estimator::approach(l, &Target::Image(*cue), recorder)
+        let (final_error_mm, report) = online_placement(l, truth, cue, target, recorder)
             .with_context(|| format!("the On-Line approach (target {k})"))?;
-        if let Some(r) = recorder {
-            // The models and kinematics of each refit are on the recording already.
-            r.approach(&report.steps);
-        }
-        let final_error_mm = (truth.tool_position()? - target).norm() * 1000.0;
         let online_models = l
             .models()
             .cloned()
@@ -378,4 +331,77 @@ pub fn run_demo(
     }
     l.clear_observer();
     Ok(results)
+}
+
+/// What `hips calibrate` fits after the Static fit `fits` (eq. 1): with the bundle estimator
+/// the bundle fit of both cameras and the arm's kinematic corrections, whose corrected chain
+/// `hips move --models DIR` computes with (its Static moves and its On-Line start; on the
+/// recording with `recorder`). With the camera estimator, or a bundle fit that fails, Static
+/// stays eq. 1 with the nominal IK, as `hips move` without a `kinematics.urdf`. Returns the
+/// RMS residual of the fit Static uses, left and right (px).
+pub fn rig_calibration_fit(
+    l: &mut RigLoop,
+    fits: &[FitResult; 2],
+    recorder: Option<&Recorder>,
+) -> [f64; 2] {
+    let bundle = match l.settings.estimator {
+        EstimatorKind::Bundle => Some(l.bundle_fit()),
+        EstimatorKind::Camera => None,
+    };
+    match bundle {
+        None => [fits[0].rms_px, fits[1].rms_px],
+        Some(Ok(b)) => {
+            if let Some(r) = recorder {
+                r.set_chain(hips_bin::record::CORRECTED, &b.chain);
+            }
+            b.rms_px
+        }
+        Some(Err(e)) => {
+            tracing::warn!("bundle fit: {e}; Static HIPS uses the eq. 1 models and nominal IK");
+            [fits[0].rms_px, fits[1].rms_px]
+        }
+    }
+}
+
+/// Back from the end of the preplan `poses` (rad) to `home` (rad) the way the preplan came
+/// (each of its legs was checked inside the box, each through its backlash take-up
+/// waypoint), so that the placements after a calibration start from there.
+pub fn retrace_preplan(l: &mut RigLoop, poses: &[Vec<f64>], home: &[f64]) -> Result<()> {
+    let takeup = l.settings.planner.backlash_takeup_rad;
+    let lower = l.kinematics.lower_limits_rad();
+    for k in (0..poses.len()).rev() {
+        // Leg k−1 → k went through its take-up waypoint: come back the same way.
+        let (from, to) = match k.checked_sub(1) {
+            Some(j) => (&poses[j][..], &poses[k]),
+            None => (home, &poses[k]),
+        };
+        let back = take_up_waypoint(from, to, takeup, lower.as_deref())
+            .into_iter()
+            .chain([from.to_vec()]);
+        for q in back {
+            l.arm
+                .move_to(&q, l.settings.move_timeout)
+                .with_context(|| format!("retracing the preplan to its start (pose {k})"))?;
+        }
+    }
+    Ok(())
+}
+
+/// On-Line HIPS to the target cued at `cue` (pixels, left and right) the way `hips move`
+/// does: the approach with the loop's estimator ([`hips::hips_loop::LoopSettings::estimator`],
+/// started from the calibration), each step on the recording with `recorder`. Returns the
+/// truth tool error against `target` (m, world) at the end (mm) and the approach's report.
+pub fn online_placement(
+    l: &mut RigLoop,
+    truth: &MockTruth,
+    cue: &[Vector2<f64>; 2],
+    target: &Vector3<f64>,
+    recorder: Option<&Recorder>,
+) -> Result<(f64, ApproachReport)> {
+    let report = hips_bin::record::estimator::approach(l, &Target::Image(*cue), recorder)?;
+    if let Some(r) = recorder {
+        // The models and kinematics of each refit are on the recording already.
+        r.approach(&report.steps);
+    }
+    Ok(((truth.tool_position()? - target).norm() * 1000.0, report))
 }

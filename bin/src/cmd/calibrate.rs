@@ -37,7 +37,7 @@ use crate::app::hardware::{open_rig, OpenOptions, RigArmDriver, RigCameras, RigH
 use crate::app::kinematics_file::write_corrected_kinematics;
 use crate::app::lerobot;
 use crate::app::mock_rig::default_mock_rig;
-use crate::app::plan::{make_plan, plan_settings, preplan_volume_m, Plan, PLAN_FILE};
+use crate::app::plan::{plan_from_here, rig_plan_settings, Plan, PLAN_FILE};
 use crate::app::recording;
 use crate::app::rig_settings::KINEMATICS_FILE;
 use crate::app::session::{recording_observer, RecordState};
@@ -275,27 +275,15 @@ pub fn run(args: Args) -> Result<()> {
             );
         }
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        let settings = plan_settings(
+        let settings = rig_plan_settings(
+            rig,
+            &hw.kinematics,
             matches!(hw.cameras, RigCameras::Mock(_) | RigCameras::Oracle(_)),
             args.poses.unwrap_or(rig.hips.preplan_poses),
             args.candidates,
-            rig.fiducial.size_mm / 1000.0,
-        )
-        .with_tag_normal(rig.fiducial.normal)
-        .with_backlash_takeup(rig.hips.backlash_takeup_deg.to_radians())
-        .with_work_volume(preplan_volume_m(rig, &hw.kinematics));
+        );
         // Poses the arm reaches from where it stands (its configuration family).
-        let start = hw
-            .arm
-            .read_joints()
-            .context("reading the joints before planning the preplan")?;
-        let chosen = make_plan(
-            &hw.kinematics,
-            &hw.nominal_models,
-            &hw.safety,
-            &settings,
-            Some(&start),
-        )?;
+        let chosen = plan_from_here(&mut hw, &settings)?;
         let plan = Plan {
             rig_name: rig.name.clone(),
             rig_file: loaded

@@ -9,17 +9,14 @@ use anyhow::{bail, Context, Result};
 use clap::Args as ClapArgs;
 use hips::camera::ModelFile;
 use hips::dataset::DatasetWriter;
-use hips::hardware::Arm;
 use indicatif::{ProgressBar, ProgressStyle};
-use mock_hw::render::RayModel;
-use nalgebra::Vector3;
 use serde_json::json;
 
-use crate::app::demo_targets::{choose, demo_targets, usable, DemoTargets};
+use crate::app::demo_targets::{chosen_targets, demo_targets, start_pose_rad, TargetChoice};
 use crate::app::fit_report::residual_plot;
 use crate::app::hardware::{open_rig, OpenOptions, RigCameras};
 use crate::app::mock_rig::rig_or_default;
-use crate::app::plan::{make_plan, plan_settings, preplan_volume_m};
+use crate::app::plan::{plan_from_here, rig_plan_settings};
 use crate::app::recording;
 use crate::app::session::{recording_observer, run_demo, RecordState, SessionResult};
 use crate::rig::{CameraDriver, LoadedRig};
@@ -125,54 +122,14 @@ pub fn run(args: Args) -> Result<()> {
         .clone()
         .context("a mock rig without simulator truth")?;
     // The targets: grid points both arms reach and both truth cameras see.
-    let DemoTargets {
-        candidates: grid,
-        kind,
-    } = demo_targets(rig);
-    let seed: Vec<f64> = if rig.arm.kinematics.trim() == "paper-arm" {
-        vec![0.0, -0.3, 1.2, 0.3]
-    } else if rig.mock.start_deg.len() == hw.kinematics.chain.dof() {
-        rig.mock.start_deg.iter().map(|d| d.to_radians()).collect()
+    let kind = demo_targets(rig).kind;
+    let seed = start_pose_rad(rig, hw.kinematics.chain.dof());
+    let choice = if args.target.is_empty() {
+        TargetChoice::Count(args.targets)
     } else {
-        vec![0.0; hw.kinematics.chain.dof()]
+        TargetChoice::Indices(args.target.clone())
     };
-    let normal = Vector3::from(rig.fiducial.normal);
-    let usable = |i: usize| {
-        grid.get(i).is_some_and(|t| {
-            usable(
-                t,
-                &hw.kinematics,
-                &truth,
-                &seed,
-                rig.hips.approach_distance_mm / 1000.0,
-                normal,
-            )
-        })
-    };
-    let indices = if args.target.is_empty() {
-        choose(grid.len(), args.targets, usable)?
-    } else {
-        if let Some(i) = args.target.iter().find(|i| !usable(**i)) {
-            bail!(
-                "{kind} {i} is not in 0..{}, out of reach or not seen by both cameras",
-                grid.len()
-            );
-        }
-        args.target.clone()
-    };
-    let mut targets = Vec::with_capacity(indices.len());
-    for &i in &indices {
-        let target = grid[i];
-        // What a person clicking the target in both images gives: its truth projection.
-        let cue = match (
-            truth.cameras[0].pixel(&target),
-            truth.cameras[1].pixel(&target),
-        ) {
-            (Some(l), Some(r)) => [l, r],
-            _ => bail!("{kind} {i} does not project into both cameras"),
-        };
-        targets.push((target, cue));
-    }
+    let (indices, targets) = chosen_targets(rig, &hw.kinematics, &truth, &seed, &choice)?;
 
     let out = match &args.out {
         Some(d) => d.clone(),
@@ -188,30 +145,18 @@ pub fn run(args: Args) -> Result<()> {
     let writer = DatasetWriter::create(&out.join("samples.jsonl"))?;
 
     // The simulated fiducial is the tag plate with the oracle too: the same poses either way.
-    let settings = plan_settings(
+    let settings = rig_plan_settings(
+        rig,
+        &hw.kinematics,
         true,
         rig.hips.preplan_poses,
         args.candidates,
-        rig.fiducial.size_mm / 1000.0,
-    )
-    .with_tag_normal(rig.fiducial.normal)
-    .with_backlash_takeup(rig.hips.backlash_takeup_deg.to_radians())
-    .with_work_volume(preplan_volume_m(rig, &hw.kinematics));
+    );
     // Poses the arm reaches from where it stands (its configuration family).
-    let start = hw
-        .arm
-        .read_joints()
-        .context("reading the joints before planning the preplan")?;
-    let poses: Vec<Vec<f64>> = make_plan(
-        &hw.kinematics,
-        &hw.nominal_models,
-        &hw.safety,
-        &settings,
-        Some(&start),
-    )?
-    .into_iter()
-    .map(|p| p.0)
-    .collect();
+    let poses: Vec<Vec<f64>> = plan_from_here(&mut hw, &settings)?
+        .into_iter()
+        .map(|p| p.0)
+        .collect();
     let progress =
         ProgressBar::new((poses.len() + targets.len() * rig.hips.transition_steps) as u64);
     if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} samples") {
