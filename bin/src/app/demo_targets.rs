@@ -52,7 +52,7 @@ pub fn work_volume_m(rig: &Rig) -> (Vector3<f64>, Vector3<f64>) {
 /// The candidates of a rig: the paper grid for the paper arm, the work-volume grid otherwise
 /// (index `cx·(ny·nz) + cy·nz + cz`, cell centres).
 pub fn demo_targets(rig: &Rig) -> DemoTargets {
-    if rig.arm.kinematics.trim() == "paper-arm" {
+    if is_paper_arm(rig) {
         return DemoTargets {
             candidates: paper_target_grid(),
             kind: "grid target",
@@ -75,10 +75,15 @@ pub fn demo_targets(rig: &Rig) -> DemoTargets {
     }
 }
 
+/// Whether the rig's arm is the paper's (`arm.kinematics = "paper-arm"`).
+pub fn is_paper_arm(rig: &Rig) -> bool {
+    rig.arm.kinematics.trim() == "paper-arm"
+}
+
 /// The pose a run on a mock rig starts from and (a chain arm) goes through between placements
 /// (rad): the paper arm's folded start, else `[mock] start_deg` (zeros when it does not fit).
 pub fn start_pose_rad(rig: &Rig, dof: usize) -> Vec<f64> {
-    if rig.arm.kinematics.trim() == "paper-arm" {
+    if is_paper_arm(rig) {
         vec![0.0, -0.3, 1.2, 0.3]
     } else if rig.mock.start_deg.len() == dof {
         rig.mock.start_deg.iter().map(|d| d.to_radians()).collect()

@@ -14,6 +14,7 @@ pub mod plan;
 pub mod recording;
 pub mod rig_cameras;
 pub mod rig_settings;
+pub mod rig_study;
 pub mod rig_tracker;
 pub mod session;
 pub mod signals;

@@ -350,6 +350,23 @@ pub fn plan_from_here(hw: &mut RigHardware, settings: &PlanSettings) -> Result<V
     )
 }
 
+/// The preplan of a run on a mock rig (`hips demo`, `hips sim-study --rig`): the rig's
+/// preplan poses (rad) from where the arm stands, chosen with `candidates` Halton candidates
+/// and the facing rule of the simulated tag plate (the same poses with the oracle).
+pub fn mock_preplan(rig: &Rig, hw: &mut RigHardware, candidates: usize) -> Result<Vec<Vec<f64>>> {
+    let settings = rig_plan_settings(
+        rig,
+        &hw.kinematics,
+        true,
+        rig.hips.preplan_poses,
+        candidates,
+    );
+    Ok(plan_from_here(hw, &settings)?
+        .into_iter()
+        .map(|p| p.0)
+        .collect())
+}
+
 /// The volume a rig's preplan covers (min, max corners, world m) when it asks for it
 /// (`[hips] preplan_in_work_volume`): its declared work volume (`[hips]
 /// work_volume_min_mm/max_mm`) and the same box moved by the approach distance along the

@@ -12,11 +12,13 @@ use hips::dataset::DatasetWriter;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 
-use crate::app::demo_targets::{chosen_targets, demo_targets, start_pose_rad, TargetChoice};
+use crate::app::demo_targets::{
+    chosen_targets, demo_targets, is_paper_arm, start_pose_rad, TargetChoice,
+};
 use crate::app::fit_report::residual_plot;
 use crate::app::hardware::{open_rig, OpenOptions, RigCameras};
 use crate::app::mock_rig::rig_or_default;
-use crate::app::plan::{plan_from_here, rig_plan_settings};
+use crate::app::plan::mock_preplan;
 use crate::app::recording;
 use crate::app::session::{recording_observer, run_demo, RecordState, SessionResult};
 use crate::rig::{CameraDriver, LoadedRig};
@@ -145,18 +147,8 @@ pub fn run(args: Args) -> Result<()> {
     let writer = DatasetWriter::create(&out.join("samples.jsonl"))?;
 
     // The simulated fiducial is the tag plate with the oracle too: the same poses either way.
-    let settings = rig_plan_settings(
-        rig,
-        &hw.kinematics,
-        true,
-        rig.hips.preplan_poses,
-        args.candidates,
-    );
     // Poses the arm reaches from where it stands (its configuration family).
-    let poses: Vec<Vec<f64>> = plan_from_here(&mut hw, &settings)?
-        .into_iter()
-        .map(|p| p.0)
-        .collect();
+    let poses = mock_preplan(rig, &mut hw, args.candidates)?;
     let progress =
         ProgressBar::new((poses.len() + targets.len() * rig.hips.transition_steps) as u64);
     if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} samples") {
@@ -172,7 +164,7 @@ pub fn run(args: Args) -> Result<()> {
         &truth,
         &poses,
         &targets,
-        (rig.arm.kinematics.trim() != "paper-arm").then_some(seed.as_slice()),
+        (!is_paper_arm(rig)).then_some(seed.as_slice()),
         observer,
         recorder.as_ref(),
     ) {

@@ -1,5 +1,7 @@
 //! `hips sim-study`: the paper's simulation study (`paper-study.md`) on simulated hardware —
-//! flight standard, Static HIPS and On-Line HIPS (plus improvements) over the 60-target grid.
+//! flight standard, Static HIPS and On-Line HIPS (plus improvements) over the 60-target grid;
+//! with `--rig RIG` the same study through a mock rig's own HIPS loop
+//! ([`crate::app::rig_study`]), over the rig's demo targets.
 
 use std::path::PathBuf;
 
@@ -11,7 +13,14 @@ use mock_hw::study::{
 };
 use mock_hw::{OracleStereo, SimArm, SimClock};
 
+use crate::app::demo_targets::TargetChoice;
+use crate::app::mock_rig::rig_or_default;
+use crate::app::rig_study::{run_rig_study, RigStudyOptions};
+use crate::rig::LoadedRig;
 use crate::study::{plot, realistic, report};
+
+/// Targets of a rig study when `--targets` is not given.
+const RIG_TARGETS: usize = 10;
 
 /// Which version of the study to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -83,9 +92,27 @@ pub struct Args {
     /// 0 shows the methods' bias.
     #[arg(long, default_value_t = 0.5)]
     pub sigma_px: f64,
-    /// Only these grid indices (0–59, comma separated), e.g. for a quick look.
+    /// Only these grid indices (0–59, comma separated), e.g. for a quick look. With `--rig`:
+    /// how many targets (one number, default 10), spread over the rig's usable demo targets as
+    /// `hips demo --targets N` chooses them.
     #[arg(long, value_delimiter = ',')]
     pub targets: Option<Vec<usize>>,
+    /// Run the study on this mock rig (arm and cameras `mock`) through its own HIPS loop, as
+    /// `hips demo` does, instead of on the paper arm: each seed replaces the rig's `[mock]
+    /// seed`; methods standard, static, static_paper, online, online_paper; `variant` is
+    /// `rig:<rig name>`.
+    #[arg(long, conflicts_with_all = [
+        "variant", "plot", "paper_only", "preplan", "preplan_pitch_deg", "online_weights",
+        "sigma_px", "backlash_takeup_deg", "tag_centre",
+    ])]
+    pub rig: Option<PathBuf>,
+    /// With `--rig`: the oracle (truth projection + `[hips] pixel_sigma_px` noise) instead of
+    /// rendered images and the tag detector, whatever the rig says.
+    #[arg(long, requires = "rig")]
+    pub oracle: bool,
+    /// With `--rig`: Halton candidates of the preplan.
+    #[arg(long, default_value_t = 20_000, requires = "rig")]
+    pub candidates: usize,
     /// Backlash take-up of every move (degrees, 0 = off, the protocol): each joint arrives
     /// from below after at least this much travel, so its gears rest on the same side at every
     /// stop. Matters only where there is backlash (the realistic variant's 0.25°).
@@ -193,6 +220,26 @@ fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
     Ok(report)
 }
 
+/// The rig and the options of `--rig`.
+fn rig_study_of(args: &Args, path: &std::path::Path) -> Result<(LoadedRig, RigStudyOptions)> {
+    let targets = match args.targets.as_deref() {
+        None => TargetChoice::Count(RIG_TARGETS),
+        Some([n]) => TargetChoice::Count(*n),
+        Some(v) => anyhow::bail!(
+            "--targets {v:?}: with --rig, give how many targets (one number, e.g. --targets 10)"
+        ),
+    };
+    let loaded = rig_or_default(Some(path))?;
+    Ok((
+        loaded,
+        RigStudyOptions {
+            targets,
+            oracle: args.oracle,
+            candidates: args.candidates,
+        },
+    ))
+}
+
 /// Run the command.
 pub fn run(args: Args) -> Result<()> {
     let mut reports = Vec::new();
@@ -202,11 +249,19 @@ pub fn run(args: Args) -> Result<()> {
             args.backlash_takeup_deg
         );
     }
+    let rig = match &args.rig {
+        Some(path) => Some(rig_study_of(&args, path)?),
+        None => None,
+    };
     let mut elapsed_s = Vec::new();
     for k in 0..args.seeds.max(1) {
         let seed = args.seed + k;
         let started = std::time::Instant::now();
-        let r = run_seed(&args, seed).with_context(|| format!("seed {seed}"))?;
+        let r = match &rig {
+            Some((loaded, options)) => run_rig_study(loaded, seed, options),
+            None => run_seed(&args, seed),
+        }
+        .with_context(|| format!("seed {seed}"))?;
         elapsed_s.push(started.elapsed().as_secs_f64());
         print!("{}", report::table(&r));
         println!("seed {seed}: {:.2} s wall", started.elapsed().as_secs_f64());
@@ -219,10 +274,24 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(path) = &args.json {
         let mut doc = report::document(&reports);
         if let Some(o) = doc.as_object_mut() {
-            o.insert(
-                "backlash_takeup_deg".into(),
-                serde_json::json!(args.backlash_takeup_deg),
-            );
+            let takeup_deg = match &rig {
+                // The rig's loop takes up backlash as its file says.
+                Some((loaded, options)) => {
+                    o.insert("rig_file".into(), serde_json::json!(args.rig));
+                    o.insert(
+                        "sensor".into(),
+                        serde_json::json!(if options.oracle || loaded.rig.mock.oracle {
+                            "oracle"
+                        } else {
+                            "rendered+apriltag"
+                        }),
+                    );
+                    o.insert("candidates".into(), serde_json::json!(options.candidates));
+                    loaded.rig.hips.backlash_takeup_deg
+                }
+                None => args.backlash_takeup_deg,
+            };
+            o.insert("backlash_takeup_deg".into(), serde_json::json!(takeup_deg));
             // Wall time of each seed (s): the speed target of a paper-variant seed.
             match o.get_mut("runs").and_then(|r| r.as_array_mut()) {
                 Some(runs) => {

@@ -1,0 +1,229 @@
+//! The study (`paper-study.md`, issue 9) on a mock rig (`hips sim-study --rig RIG`): the
+//! study's five methods, each a configuration of the rig's own [`RigLoop`] — the HIPS loop,
+//! estimators, preplan and safety guard a real rig runs — scored against the simulator's truth,
+//! as the paper study scores its arm.
+//!
+//! One seed is one mock rig with its `[mock] seed` replaced by the study's: what the rig file
+//! draws from that seed is drawn anew (a chain arm's link-origin error directions, the arm's
+//! rest noise, the oracle's pixel noise or the rendered images' noise); what it states as values
+//! (joint-zero errors, camera drift, backlash) stays the rig's. Per seed, in this order:
+//!
+//! 1. `standard`: each target placed with the nominal cameras and the nominal IK (the demo's
+//!    flight standard, before any calibration);
+//! 2. one preplan and its Static fit (eq. 1), back to the start pose;
+//! 3. `static_paper` and `online_paper`: the camera estimator (eq. 1 models, nominal IK) with
+//!    the paper's transition weights W_j = j (`linear`): per target the Static placement, then
+//!    the On-Line approach (eq. 2), each from the calibration;
+//! 4. what `hips calibrate` fits with the rig's `[hips] estimator` (with `bundle`: cameras and
+//!    kinematic corrections), then `static` and `online`: per target what `hips move --static`
+//!    and `hips move` do from that calibration, with the rig's estimator and weight policy.
+//!
+//! Every method places the same targets (the demo's work-volume grid, [`chosen_targets`]) from
+//! the same preplan; [`RigLoop::restore_calibration`] starts each placement from the
+//! calibration. A placement that fails is scored where the tool ended up and listed with its
+//! reason. Errors are the truth tool point's distance to the truth target (mm).
+
+use anyhow::{bail, Context, Result};
+use hips::estimate::EstimatorKind;
+use mock_hw::study::run::{PreplanSummary, StudyTarget};
+use mock_hw::study::{ErrorStats, MethodOutcome, StudyReport};
+use nalgebra::{Vector2, Vector3};
+
+use super::demo_targets::{chosen_targets, is_paper_arm, start_pose_rad, TargetChoice};
+use super::hardware::{open_rig, MockTruth, OpenOptions, RigLoop};
+use super::plan::mock_preplan;
+use super::rig_settings::weight_policy;
+use super::session::{online_placement, place, retrace_preplan, rig_calibration_fit};
+use crate::rig::{ArmDriver, CameraDriver, LoadedRig};
+
+/// The methods of the rig study, in the order of the paper study's table.
+pub const RIG_METHODS: [&str; 5] = [
+    "standard",
+    "static",
+    "static_paper",
+    "online",
+    "online_paper",
+];
+
+/// How a rig study runs, beyond the rig file.
+#[derive(Debug, Clone)]
+pub struct RigStudyOptions {
+    /// The targets (the demo's work-volume grid or, for the paper arm, the paper's grid).
+    pub targets: TargetChoice,
+    /// Use the oracle (truth projection + `[hips] pixel_sigma_px` noise) whatever the rig says.
+    pub oracle: bool,
+    /// Halton candidates of the preplan.
+    pub candidates: usize,
+}
+
+/// The study's `variant` of a rig study: `rig:<rig name>`.
+pub fn variant_name(loaded: &LoadedRig) -> String {
+    format!("rig:{}", loaded.rig.name)
+}
+
+/// One method's errors as they come in.
+#[derive(Debug, Default)]
+struct Scores {
+    errors_mm: Vec<f64>,
+    failures: Vec<(usize, String)>,
+    missed_samples: usize,
+}
+
+impl Scores {
+    fn outcome(self, name: &str) -> MethodOutcome {
+        MethodOutcome {
+            name: name.into(),
+            stats: ErrorStats::of(&self.errors_mm),
+            errors_mm: self.errors_mm,
+            failures: self.failures,
+            missed_samples: self.missed_samples,
+        }
+    }
+
+    /// Score a placement on `target` (m, world): its error, or on failure where the tool is
+    /// now and why (candidate index `index`).
+    fn add(
+        &mut self,
+        placed: Result<f64>,
+        truth: &MockTruth,
+        target: &Vector3<f64>,
+        index: usize,
+    ) -> Result<()> {
+        match placed {
+            Ok(e) => self.errors_mm.push(e),
+            Err(e) => {
+                tracing::warn!("target {index}: {e:#}");
+                self.failures.push((index, format!("{e:#}")));
+                self.errors_mm
+                    .push((truth.tool_position()? - target).norm() * 1000.0);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Per target, from the calibration: the Static placement, then the On-Line approach, with
+/// the loop's present estimator settings.
+fn static_then_online(
+    l: &mut RigLoop,
+    truth: &MockTruth,
+    targets: &[(Vector3<f64>, [Vector2<f64>; 2])],
+    indices: &[usize],
+    home: Option<&[f64]>,
+) -> Result<(Scores, Scores)> {
+    let (mut fixed, mut online) = (Scores::default(), Scores::default());
+    for ((target, cue), &i) in targets.iter().zip(indices) {
+        l.restore_calibration();
+        let placed = place(l, truth, cue, target, home).map(|(e, _)| e);
+        fixed.add(placed, truth, target, i)?;
+        let approached = online_placement(l, truth, cue, target, None).map(|(e, report)| {
+            online.missed_samples += report
+                .steps
+                .iter()
+                .filter(|s| !s.sampled.iter().all(|x| *x))
+                .count();
+            e
+        });
+        online.add(approached, truth, target, i)?;
+    }
+    Ok((fixed, online))
+}
+
+/// One seed of the study on the mock rig `loaded` (module docs).
+pub fn run_rig_study(
+    loaded: &LoadedRig,
+    seed: u64,
+    options: &RigStudyOptions,
+) -> Result<StudyReport> {
+    let mut loaded = loaded.clone();
+    loaded.rig.mock.seed = seed;
+    let rig = &loaded.rig;
+    if rig.arm.driver != ArmDriver::Mock || rig.cameras.driver != CameraDriver::Mock {
+        bail!(
+            "rig '{}': the study scores against the simulator's truth; it needs arm.driver = \
+             \"mock\" and cameras.driver = \"mock\"",
+            rig.name
+        );
+    }
+    let mut hw = open_rig(
+        &loaded,
+        &OpenOptions {
+            force_oracle: options.oracle,
+            port: None,
+        },
+    )?;
+    let truth = hw
+        .truth
+        .clone()
+        .context("a mock rig without simulator truth")?;
+    let start = start_pose_rad(rig, hw.kinematics.chain.dof());
+    let (indices, targets) = chosen_targets(rig, &hw.kinematics, &truth, &start, &options.targets)?;
+    let poses = mock_preplan(rig, &mut hw, options.candidates)?;
+    let (mut l, _) = hw.into_loop();
+    // A chain arm goes through its start pose between placements (a straight joint path from
+    // one far pose to the next can dip below the table, which the guard refuses).
+    let home = (!is_paper_arm(rig)).then_some(start.as_slice());
+
+    let mut standard = Scores::default();
+    for ((target, cue), &i) in targets.iter().zip(&indices) {
+        let placed = place(&mut l, &truth, cue, target, home).map(|(e, _)| e);
+        standard.add(placed, &truth, target, i)?;
+    }
+
+    let preplan = l.run_preplan(&poses).context("the preplan")?;
+    let fits = l.static_fit().context("the Static fit")?;
+    if let Some(h) = home {
+        retrace_preplan(&mut l, &poses, h)?;
+    }
+    let observed = preplan
+        .iter()
+        .filter(|o| o.pixels.iter().all(Option::is_some))
+        .count();
+
+    // The paper's methods: eq. 1 and eq. 2 with W_j = j, the nominal IK.
+    let rig_estimator = (l.settings.estimator, l.settings.policy);
+    l.settings.estimator = EstimatorKind::Camera;
+    l.settings.policy = weight_policy("linear")?;
+    let (static_paper, online_paper) = static_then_online(&mut l, &truth, &targets, &indices, home)
+        .context("the paper's methods")?;
+
+    // What the rig calibrates and moves with.
+    (l.settings.estimator, l.settings.policy) = rig_estimator;
+    rig_calibration_fit(&mut l, &fits, None);
+    let (fixed, online) = static_then_online(&mut l, &truth, &targets, &indices, home)
+        .context("the rig's methods")?;
+
+    let mut scored = [
+        ("standard", standard),
+        ("static", fixed),
+        ("static_paper", static_paper),
+        ("online", online),
+        ("online_paper", online_paper),
+    ];
+    debug_assert!(scored.iter().map(|s| s.0).eq(RIG_METHODS));
+    let methods = scored
+        .iter_mut()
+        .map(|(name, s)| std::mem::take(s).outcome(name))
+        .collect();
+    Ok(StudyReport {
+        variant: variant_name(&loaded),
+        seed,
+        targets: targets
+            .iter()
+            .zip(&indices)
+            .map(|((t, _), &i)| StudyTarget {
+                grid_index: i,
+                position_m: [t.x, t.y, t.z],
+            })
+            .collect(),
+        unreachable: Vec::new(),
+        not_visible: Vec::new(),
+        preplan: PreplanSummary {
+            poses: poses.len(),
+            observed,
+            static_rms_px: [fits[0].rms_px, fits[1].rms_px],
+        },
+        methods,
+        trace: None,
+    })
+}
