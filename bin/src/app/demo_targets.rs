@@ -92,6 +92,10 @@ pub fn start_pose_rad(rig: &Rig, dof: usize) -> Vec<f64> {
     }
 }
 
+/// A target (m, world) and its cue: the pixels, left and right, a person clicking it in both
+/// images gives (the truth projection).
+pub type CuedTarget = (Vector3<f64>, [Vector2<f64>; 2]);
+
 /// Which targets a run places the tool on.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum TargetChoice {
@@ -110,7 +114,7 @@ pub fn chosen_targets(
     truth: &MockTruth,
     start: &[f64],
     choice: &TargetChoice,
-) -> Result<(Vec<usize>, Vec<(Vector3<f64>, [Vector2<f64>; 2])>)> {
+) -> Result<(Vec<usize>, Vec<CuedTarget>)> {
     let DemoTargets {
         candidates: grid,
         kind,

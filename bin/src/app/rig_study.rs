@@ -27,9 +27,9 @@ use anyhow::{bail, Context, Result};
 use hips::estimate::EstimatorKind;
 use mock_hw::study::run::{PreplanSummary, StudyTarget};
 use mock_hw::study::{ErrorStats, MethodOutcome, StudyReport};
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 
-use super::demo_targets::{chosen_targets, is_paper_arm, start_pose_rad, TargetChoice};
+use super::demo_targets::{chosen_targets, is_paper_arm, start_pose_rad, CuedTarget, TargetChoice};
 use super::hardware::{open_rig, MockTruth, OpenOptions, RigLoop};
 use super::plan::mock_preplan;
 use super::rig_settings::weight_policy;
@@ -107,7 +107,7 @@ impl Scores {
 fn static_then_online(
     l: &mut RigLoop,
     truth: &MockTruth,
-    targets: &[(Vector3<f64>, [Vector2<f64>; 2])],
+    targets: &[CuedTarget],
     indices: &[usize],
     home: Option<&[f64]>,
 ) -> Result<(Scores, Scores)> {

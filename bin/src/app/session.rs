@@ -22,6 +22,7 @@ use nalgebra::{Vector2, Vector3};
 
 use hips_bin::record::Recorder;
 
+use super::demo_targets::CuedTarget;
 use super::fit_report::SIDES;
 use super::hardware::{MockTruth, RigLoop};
 
@@ -204,7 +205,7 @@ pub fn run_demo(
     l: &mut RigLoop,
     truth: &MockTruth,
     poses: &[Vec<f64>],
-    targets: &[(Vector3<f64>, [Vector2<f64>; 2])],
+    targets: &[CuedTarget],
     home: Option<&[f64]>,
     observer: Observer,
     recorder: Option<&Recorder>,
