@@ -36,15 +36,6 @@ use super::rig_settings::weight_policy;
 use super::session::{online_placement, place, retrace_preplan, rig_calibration_fit};
 use crate::rig::{ArmDriver, CameraDriver, LoadedRig};
 
-/// The methods of the rig study, in the order of the paper study's table.
-pub const RIG_METHODS: [&str; 5] = [
-    "standard",
-    "static",
-    "static_paper",
-    "online",
-    "online_paper",
-];
-
 /// How a rig study runs, beyond the rig file.
 #[derive(Debug, Clone)]
 pub struct RigStudyOptions {
@@ -81,7 +72,8 @@ impl Scores {
     }
 
     /// Score a placement on `target` (m, world): its error, or on failure where the tool is
-    /// now and why (candidate index `index`).
+    /// now and why (candidate index `index`). A placement stopped by SIGINT/SIGTERM stops the
+    /// study instead.
     fn add(
         &mut self,
         placed: Result<f64>,
@@ -91,6 +83,7 @@ impl Scores {
     ) -> Result<()> {
         match placed {
             Ok(e) => self.errors_mm.push(e),
+            Err(e) if super::signals::interrupted() => return Err(e),
             Err(e) => {
                 tracing::warn!("target {index}: {e:#}");
                 self.failures.push((index, format!("{e:#}")));
@@ -193,18 +186,14 @@ pub fn run_rig_study(
     let (fixed, online) = static_then_online(&mut l, &truth, &targets, &indices, home)
         .context("the rig's methods")?;
 
-    let mut scored = [
-        ("standard", standard),
-        ("static", fixed),
-        ("static_paper", static_paper),
-        ("online", online),
-        ("online_paper", online_paper),
+    // In the order of the paper study's table.
+    let methods = vec![
+        standard.outcome("standard"),
+        fixed.outcome("static"),
+        static_paper.outcome("static_paper"),
+        online.outcome("online"),
+        online_paper.outcome("online_paper"),
     ];
-    debug_assert!(scored.iter().map(|s| s.0).eq(RIG_METHODS));
-    let methods = scored
-        .iter_mut()
-        .map(|(name, s)| std::mem::take(s).outcome(name))
-        .collect();
     Ok(StudyReport {
         variant: variant_name(&loaded),
         seed,
