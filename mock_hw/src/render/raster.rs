@@ -5,9 +5,11 @@
 //! with a margin) are supersampled; elsewhere either one ray per pixel or a flat value is used.
 //! Outside the regions of interest only the background and the sky can be seen, and the camera
 //! does not move, so those single-ray values are traced once and kept until the background
-//! changes. For the same reason a sub-pixel's ray never changes: each is unprojected through
-//! the model the first time a region of interest covers it and kept (the CAHVOR unprojection,
-//! an iteration, was a quarter of a rendered study's time); the images are the same to the bit.
+//! changes. For the same reason a sub-pixel's ray never changes, nor what it sees of the
+//! background: each is unprojected through the model, and met with the background, the first
+//! time a region of interest covers it, and kept (the CAHVOR unprojection, an iteration, was a
+//! quarter of a rendered study's time, the background's texture a third after that); the
+//! images are the same to the bit.
 
 use nalgebra::{Vector2, Vector3};
 
@@ -118,7 +120,7 @@ struct StaticImage {
     values: Vec<f64>,
 }
 
-/// Most sub-pixel rays a renderer keeps (48 bytes each: 640 × 480 at 3 × 3 is 2.8 M, 133 MB of
+/// Most sub-pixel rays a renderer keeps (64 bytes each: 640 × 480 at 3 × 3 is 2.8 M, 177 MB of
 /// address space, of which only the pages the regions of interest touched are ever used).
 const MAX_KEPT_RAYS: usize = 1 << 24;
 
@@ -130,10 +132,14 @@ pub struct Renderer<M: RayModel> {
     static_image: Option<StaticImage>,
     /// How many times the static image was traced (changes when the background does).
     static_generation: u64,
-    /// Sub-pixel rays, `[origin, direction]`: all zeros not traced yet, NaN where the model has
-    /// no ray (a direction is a unit vector, never zero). Empty until first needed, and when
-    /// the image has more sub-pixels than [`MAX_KEPT_RAYS`].
-    rays: Vec<[f64; 6]>,
+    /// Sub-pixel rays, `[origin, direction, background t, background reflectance]`: the first
+    /// six zero when not traced yet, NaN where the model has no ray (a direction is a unit
+    /// vector, never zero); the last two zero when the background was not met yet, t = −1
+    /// where the ray misses it (a hit has t > 0). Empty until first needed, and when the image
+    /// has more sub-pixels than [`MAX_KEPT_RAYS`].
+    rays: Vec<[f64; 8]>,
+    /// The background the kept background hits are of.
+    rays_background: Option<Background>,
 }
 
 impl<M: RayModel> Renderer<M> {
@@ -145,6 +151,7 @@ impl<M: RayModel> Renderer<M> {
             static_image: None,
             static_generation: 0,
             rays: Vec::new(),
+            rays_background: None,
         }
     }
 
@@ -167,49 +174,6 @@ impl<M: RayModel> Renderer<M> {
         }
     }
 
-    /// The ray of sub-pixel `(i, j)` of pixel `(x, y)` at `n × n` sub-pixels, from the kept rays
-    /// or traced and kept.
-    fn sub_pixel_ray(
-        &mut self,
-        x: u32,
-        y: u32,
-        i: u32,
-        j: u32,
-        n: u32,
-    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        let q = Vector2::new(
-            f64::from(x) - 0.5 + (f64::from(i) + 0.5) / f64::from(n),
-            f64::from(y) - 0.5 + (f64::from(j) + 0.5) / f64::from(n),
-        );
-        let (w, h) = self.model.image_size();
-        let count = w as usize * h as usize * (n * n) as usize;
-        if count > MAX_KEPT_RAYS {
-            return self.model.ray(&q);
-        }
-        if self.rays.len() != count {
-            // Zeroed memory: the pages are only mapped when a region of interest reaches them.
-            self.rays = vec![[0.0; 6]; count];
-        }
-        let idx = ((y as usize * w as usize + x as usize) * n as usize + j as usize) * n as usize
-            + i as usize;
-        let kept = self.rays[idx];
-        if kept == [0.0; 6] {
-            let ray = self.model.ray(&q);
-            self.rays[idx] = match ray {
-                Some((o, d)) => [o.x, o.y, o.z, d.x, d.y, d.z],
-                None => [f64::NAN; 6],
-            };
-            return ray;
-        }
-        if kept[3].is_nan() {
-            return None;
-        }
-        Some((
-            Vector3::new(kept[0], kept[1], kept[2]),
-            Vector3::new(kept[3], kept[4], kept[5]),
-        ))
-    }
-
     /// The camera model.
     pub fn model(&self) -> &M {
         &self.model
@@ -228,14 +192,68 @@ impl<M: RayModel> Renderer<M> {
         out
     }
 
+    /// What sub-pixel `(i, j)` of pixel `(x, y)` at `n × n` sub-pixels sees of `scene`, `None`
+    /// where the model has no ray; its ray and background hit from the kept ones, or traced and
+    /// kept (valid for the background of [`Self::rays_background`]).
+    fn sub_pixel_shade(
+        &mut self,
+        scene: &Scene,
+        x: u32,
+        y: u32,
+        i: u32,
+        j: u32,
+        n: u32,
+    ) -> Option<f64> {
+        let q = Vector2::new(
+            f64::from(x) - 0.5 + (f64::from(i) + 0.5) / f64::from(n),
+            f64::from(y) - 0.5 + (f64::from(j) + 0.5) / f64::from(n),
+        );
+        let (w, h) = self.model.image_size();
+        let count = w as usize * h as usize * (n * n) as usize;
+        if count > MAX_KEPT_RAYS {
+            let (o, d) = self.model.ray(&q)?;
+            return Some(scene.shade(&o, &d));
+        }
+        if self.rays.len() != count {
+            // Zeroed memory: the pages are only mapped when a region of interest reaches them.
+            self.rays = vec![[0.0; 8]; count];
+        }
+        let idx = ((y as usize * w as usize + x as usize) * n as usize + j as usize) * n as usize
+            + i as usize;
+        let mut kept = self.rays[idx];
+        if kept[..6] == [0.0; 6] {
+            match self.model.ray(&q) {
+                Some((o, d)) => kept[..6].copy_from_slice(&[o.x, o.y, o.z, d.x, d.y, d.z]),
+                None => kept[..6].copy_from_slice(&[f64::NAN; 6]),
+            }
+        }
+        if kept[3].is_nan() {
+            self.rays[idx] = kept;
+            return None;
+        }
+        let o = Vector3::new(kept[0], kept[1], kept[2]);
+        let d = Vector3::new(kept[3], kept[4], kept[5]);
+        let background = if kept[6] == 0.0 && kept[7] == 0.0 {
+            let hit = scene.background_hit(&o, &d);
+            (kept[6], kept[7]) = hit.unwrap_or((-1.0, 0.0));
+            hit
+        } else if kept[6] < 0.0 {
+            None
+        } else {
+            Some((kept[6], kept[7]))
+        };
+        self.rays[idx] = kept;
+        Some(scene.shade_over(&o, &d, background))
+    }
+
     fn supersampled(&mut self, scene: &Scene, x: u32, y: u32) -> f64 {
         let n = self.settings.supersample.max(1);
         let mut sum = 0.0;
         let mut count = 0u32;
         for j in 0..n {
             for i in 0..n {
-                if let Some((o, d)) = self.sub_pixel_ray(x, y, i, j, n) {
-                    sum += scene.shade(&o, &d);
+                if let Some(v) = self.sub_pixel_shade(scene, x, y, i, j, n) {
+                    sum += v;
                     count += 1;
                 }
             }
@@ -292,25 +310,30 @@ impl<M: RayModel> Renderer<M> {
     pub fn render_with_rois(&mut self, scene: &Scene) -> (Vec<f64>, Vec<Roi>) {
         let (w, h) = self.model.image_size();
         let rois = self.rois(scene);
+        if self.rays_background != scene.background {
+            // The kept background hits are of another background: trace again.
+            self.rays = Vec::new();
+            self.rays_background = scene.background.clone();
+        }
         if self.settings.outside == Outside::SingleSample {
             self.ensure_static_image(scene);
         }
-        let mut out = vec![0.0; (w * h) as usize];
-        for y in 0..h {
-            for x in 0..w {
-                let idx = (y * w + x) as usize;
-                out[idx] = if rois.iter().any(|r| r.contains(x, y)) {
-                    self.supersampled(scene, x, y)
-                } else {
-                    match self.settings.outside {
-                        Outside::Flat(v) => v,
-                        Outside::SingleSample => self
-                            .static_image
-                            .as_ref()
-                            .and_then(|s| s.values.get(idx).copied())
-                            .unwrap_or(scene.sky),
+        // The static image everywhere, then the regions of interest drawn over it.
+        let n = (w * h) as usize;
+        let mut out = match (self.settings.outside, &self.static_image) {
+            (Outside::SingleSample, Some(s)) if s.values.len() == n => s.values.clone(),
+            (Outside::SingleSample, _) => vec![scene.sky; n],
+            (Outside::Flat(v), _) => vec![v; n],
+        };
+        for (k, roi) in rois.iter().enumerate() {
+            for y in roi.y0..=roi.y1.min(h.saturating_sub(1)) {
+                for x in roi.x0..=roi.x1.min(w.saturating_sub(1)) {
+                    // A pixel of two regions is drawn once.
+                    if rois[..k].iter().any(|r| r.contains(x, y)) {
+                        continue;
                     }
-                };
+                    out[(y * w + x) as usize] = self.supersampled(scene, x, y);
+                }
             }
         }
         (out, rois)

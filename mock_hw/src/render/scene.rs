@@ -240,11 +240,29 @@ pub struct Scene {
 impl Scene {
     /// Reflectance seen along the ray `origin + t·dir`, t > 0 (nearest surface).
     pub fn shade(&self, origin: &Vector3<f64>, dir: &Vector3<f64>) -> f64 {
+        self.shade_over(origin, dir, self.background_hit(origin, dir))
+    }
+
+    /// Where the ray meets the background and what it sees there: (ray parameter, reflectance).
+    /// It depends on the background and the ray only, so a renderer whose camera does not move
+    /// may keep it per ray ([`Self::shade_over`]).
+    pub fn background_hit(&self, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<(f64, f64)> {
+        self.background.as_ref().and_then(|b| b.hit(origin, dir))
+    }
+
+    /// [`Self::shade`] with the ray's background hit already known (from
+    /// [`Self::background_hit`] for this scene's background).
+    pub fn shade_over(
+        &self,
+        origin: &Vector3<f64>,
+        dir: &Vector3<f64>,
+        background: Option<(f64, f64)>,
+    ) -> f64 {
         let mut best: Option<(f64, f64)> = None;
         let hits = [
             self.fiducial.as_ref().and_then(|f| f.hit(origin, dir)),
             self.board.as_ref().and_then(|b| b.hit(origin, dir)),
-            self.background.as_ref().and_then(|b| b.hit(origin, dir)),
+            background,
         ];
         for h in hits.into_iter().flatten() {
             if !matches!(best, Some(b) if b.0 <= h.0) {
