@@ -176,10 +176,27 @@ impl Exposure {
                 let n: f64 = rng.sample(StandardNormal);
                 v += self.noise_sigma_dn * n;
             }
-            p.0[0] = v.round().clamp(0.0, 255.0) as u8;
+            p.0[0] = to_dn(v);
         }
         img
     }
+}
+
+/// `v.round().clamp(0.0, 255.0) as u8` (half away from zero; NaN is 0) without the `round`
+/// library call, a tenth of a rendered study's time: clamped to [−1, 256] first (which changes
+/// no result), truncated, and the exact remainder decides.
+fn to_dn(v: f64) -> u8 {
+    let c = v.clamp(-1.0, 256.0);
+    let t = c as i64; // toward zero; NaN gives 0
+    let frac = c - t as f64;
+    let r = if frac >= 0.5 {
+        t + 1
+    } else if frac <= -0.5 {
+        t - 1
+    } else {
+        t
+    };
+    r.clamp(0, 255) as u8
 }
 
 #[cfg(test)]
@@ -240,6 +257,32 @@ mod tests {
                 blur_changed(&other, w, h, sigma, &base_blurred, &rois),
                 blur(&other, w, h, sigma)
             );
+        }
+    }
+
+    #[test]
+    fn pixel_values_round_as_round_does() {
+        let mut v = vec![
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            -0.5,
+            0.5,
+            1.5,
+            2.5,
+            254.5,
+            255.4999999,
+            255.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            1e300,
+            -1e300,
+        ];
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        v.extend((0..100_000).map(|_| rng.gen_range(-20.0..280.0)));
+        v.extend((0..1000).map(|i| f64::from(i) * 0.25 - 10.0));
+        for x in v {
+            assert_eq!(to_dn(x), x.round().clamp(0.0, 255.0) as u8, "{x}");
         }
     }
 
