@@ -606,7 +606,9 @@ fn the_crop_around_the_prediction_finds_what_the_whole_image_finds() {
                 !cropped.last_stats().searched_roi,
                 "a cut tag taken from the crop"
             );
-            assert!((e.center - a.center).norm() < 1e-9);
+            // Located in the decimated whole image, measured in a crop around it.
+            assert!(cropped.last_stats().located_decimated);
+            worst = worst.max((e.center - a.center).norm());
         }
         // A prediction far from the tag: the crop misses, the whole image finds it.
         let far = Vector2::new(640.0 - c.x, 480.0 - c.y);
@@ -616,11 +618,33 @@ fn the_crop_around_the_prediction_finds_what_the_whole_image_finds() {
                 .unwrap()
                 .expect("found by the fallback");
             assert!(!cropped.last_stats().searched_roi);
-            assert!((f.center - a.center).norm() < 1e-9);
+            assert!(cropped.last_stats().located_decimated);
+            worst = worst.max((f.center - a.center).norm());
         }
     }
     eprintln!("largest crop vs whole-image difference: {worst:.2e} px");
     assert!(worst < 0.02, "crop differs by {worst} px");
+
+    // Out of view after a large tag: the decimated whole image finds nothing, a miss.
+    let empty = Canvas::filled(640, 480, PLATE).to_gray(2.0, &mut rng);
+    assert!(cropped.find(&empty, Some(Vector2::new(-40.0, 100.0))).unwrap().is_none());
+    assert!(cropped.last_stats().located_decimated);
+    // After a small tag (under 32 px) the whole image is searched at full resolution.
+    let mut canvas = Canvas::filled(640, 480, PLATE);
+    draw_tag(
+        &mut canvas,
+        TagFamily::Tag36h11,
+        7,
+        axis_square(Vector2::new(300.0, 200.0), 24.0),
+        BLACK,
+        WHITE,
+        &[],
+    );
+    let small = canvas.to_gray(1.0, &mut rng);
+    let s = cropped.find(&small, Some(Vector2::new(300.0, 200.0))).unwrap();
+    assert!(s.is_some() && cropped.last_stats().searched_roi);
+    assert!(cropped.find(&empty, None).unwrap().is_none());
+    assert!(!cropped.last_stats().located_decimated);
 
     let mut canvas = Canvas::filled(640, 480, PLATE);
     for x in [120.0, 520.0] {

@@ -1,6 +1,7 @@
 //! AprilTag fiducials through the AprilTag 3 C library (crate `apriltag`).
 
 mod family;
+mod region;
 mod tracker;
 
 pub use family::TagFamily;

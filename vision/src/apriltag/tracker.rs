@@ -9,6 +9,7 @@ use nalgebra::Vector2;
 use tracing::debug;
 
 use super::family::{RawFamily, TagFamily};
+use super::region::Region;
 use crate::VisionError;
 
 /// Offset of the C library's pixel coordinates relative to the project's: the library puts
@@ -56,7 +57,17 @@ pub struct AprilTagConfig {
     /// grid as in the whole image. Inside the crop a second tag with the followed id outside
     /// it is not seen (no [`VisionError::Ambiguous`] for it).
     pub roi_half_size_px: u32,
+    /// On a miss in the crop (or a prediction outside the image), the whole image is first
+    /// searched at this decimation, a quarter of the work at 2, when the last tag followed was
+    /// at least [`LOCATE_MIN_SIDE_PX`] on a side; a tag found there is measured again in a
+    /// full-resolution crop around it, and none found is a miss. 1 = the whole image at full
+    /// resolution (and always so before a first tag, or after a smaller one).
+    pub locate_decimation: f32,
 }
+
+/// The smallest tag side (px, at full resolution) the decimated whole-image search is trusted
+/// with: 16 px at decimation 2.
+pub const LOCATE_MIN_SIDE_PX: f64 = 32.0;
 
 impl Default for AprilTagConfig {
     fn default() -> Self {
@@ -72,6 +83,7 @@ impl Default for AprilTagConfig {
             max_hamming: 1,
             min_margin: 30.0,
             roi_half_size_px: 0,
+            locate_decimation: 2.0,
         }
     }
 }
@@ -89,6 +101,13 @@ impl AprilTagConfig {
                 "decimation",
                 self.decimation.to_string(),
                 "must be a finite number >= 1",
+            ));
+        }
+        if !(self.locate_decimation.is_finite() && self.locate_decimation >= 1.0) {
+            return Err(bad(
+                "locate_decimation",
+                self.locate_decimation.to_string(),
+                "must be at least 1",
             ));
         }
         if self.threads == 0 {
@@ -178,6 +197,9 @@ pub struct TagStats {
     /// Whether the followed tag was found in the crop around the prediction (set by
     /// [`FiducialTracker::find`] only; `false` when the whole image was searched).
     pub searched_roi: bool,
+    /// Whether the whole image was searched decimated
+    /// ([`AprilTagConfig::locate_decimation`]; set by [`FiducialTracker::find`] only).
+    pub located_decimated: bool,
 }
 
 /// The C detector with its family; drops the detector before the family it points to.
@@ -212,6 +234,8 @@ pub struct AprilTagTracker {
     /// Reused library image, reallocated only when the frame size changes.
     buffer: Option<::apriltag::Image>,
     stats: TagStats,
+    /// Longest side (px) of the followed tag when last found, 0 before.
+    last_side_px: f64,
 }
 
 impl std::fmt::Debug for AprilTagTracker {
@@ -258,6 +282,7 @@ impl AprilTagTracker {
             },
             buffer: None,
             stats: TagStats::default(),
+            last_side_px: 0.0,
         })
     }
 
@@ -402,25 +427,96 @@ impl FiducialTracker for AprilTagTracker {
     /// The followed tag (`follow_id`), `None` when it is not seen with enough confidence,
     /// [`VisionError::Ambiguous`] when it is seen twice. With
     /// [`AprilTagConfig::roi_half_size_px`] > 0 and a prediction inside the image, the crop
-    /// around `predicted_px` is searched first.
+    /// around `predicted_px` is searched first; then the whole image, decimated first when the
+    /// last tag was large enough ([`AprilTagConfig::locate_decimation`]). Inside the crop, and
+    /// in the decimated search, a second tag with the followed id is ambiguous only if seen.
     fn find(
         &mut self,
         image: &GrayImage,
         predicted_px: Option<Vector2<f64>>,
     ) -> Result<Option<Detection>, Self::Error> {
-        let id = Some(self.config.follow_id);
         let crop =
             predicted_px.and_then(|p| Region::around(image, p, self.config.roi_half_size_px));
-        if let Some(roi) = crop {
-            let mine: Vec<Detection> = self
-                .detect_in(image, roi)?
-                .into_iter()
-                .filter(|d| d.id == id)
-                .collect();
-            if mine.len() == 1 && mine.iter().all(|d| roi.holds_whole(d, image)) {
-                self.stats.followed = 1;
+        let found = match crop
+            .map(|roi| self.whole_in(image, roi))
+            .transpose()?
+            .flatten()
+        {
+            Some(d) => {
                 self.stats.searched_roi = true;
-                return Ok(mine.into_iter().next());
+                Some(d)
+            }
+            None => self.find_in_whole_image(image)?,
+        };
+        if let Some(d) = &found {
+            self.last_side_px = longest_side_px(d);
+        }
+        Ok(found)
+    }
+}
+
+/// The longest side of a tag's quad (px), 0 without corners.
+fn longest_side_px(d: &Detection) -> f64 {
+    d.corners.map_or(0.0, |c| {
+        (0..4)
+            .map(|k| (c[k] - c[(k + 1) % 4]).norm())
+            .fold(0.0, f64::max)
+    })
+}
+
+impl AprilTagTracker {
+    /// The followed tag found once in `roi` and whole in it ([`Region::holds_whole`]).
+    fn whole_in(
+        &mut self,
+        image: &GrayImage,
+        roi: Region,
+    ) -> Result<Option<Detection>, VisionError> {
+        let id = Some(self.config.follow_id);
+        let mine: Vec<Detection> = self
+            .detect_in(image, roi)?
+            .into_iter()
+            .filter(|d| d.id == id)
+            .collect();
+        self.stats.followed = mine.len();
+        Ok(match <[Detection; 1]>::try_from(mine) {
+            Ok([d]) if roi.holds_whole(&d, image) => Some(d),
+            _ => None,
+        })
+    }
+
+    /// The followed tag in the whole image: decimated first when the last tag was large
+    /// enough ([`AprilTagConfig::locate_decimation`]), measured again at full resolution in a
+    /// crop around what that found; else at full resolution. Two of it are ambiguous.
+    fn find_in_whole_image(&mut self, image: &GrayImage) -> Result<Option<Detection>, VisionError> {
+        let id = Some(self.config.follow_id);
+        let decimate = self.config.locate_decimation > 1.0
+            && self.config.decimation < self.config.locate_decimation
+            && self.last_side_px >= LOCATE_MIN_SIDE_PX;
+        if decimate {
+            self.lib
+                .detector
+                .set_decimation(self.config.locate_decimation);
+            let located = self.detect_all(image);
+            self.lib.detector.set_decimation(self.config.decimation);
+            let mine: Vec<Detection> = located?.into_iter().filter(|d| d.id == id).collect();
+            match mine.len() {
+                0 => {
+                    self.stats.located_decimated = true;
+                    return Ok(None);
+                }
+                1 => {
+                    let half = self.config.roi_half_size_px.max(self.last_side_px as u32);
+                    let at = Region::around(image, mine[0].center, half);
+                    if let Some(d) = at
+                        .map(|roi| self.whole_in(image, roi))
+                        .transpose()?
+                        .flatten()
+                    {
+                        self.stats.located_decimated = true;
+                        return Ok(Some(d));
+                    }
+                }
+                count => return Err(self.ambiguous(count)),
             }
         }
         let mut mine: Vec<Detection> = self
@@ -429,109 +525,18 @@ impl FiducialTracker for AprilTagTracker {
             .filter(|d| d.id == id)
             .collect();
         self.stats.followed = mine.len();
+        self.stats.located_decimated = false;
         match mine.len() {
             0 => Ok(None),
             1 => Ok(mine.pop()),
-            count => Err(VisionError::Ambiguous {
-                count,
-                what: format!("{} id {}", self.config.family, self.config.follow_id),
-            }),
-        }
-    }
-}
-
-/// A rectangle of an image (px, integer corner and size), where the library searches.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Region {
-    x0: u32,
-    y0: u32,
-    width: u32,
-    height: u32,
-}
-
-impl Region {
-    /// All of `image`.
-    fn whole(image: &GrayImage) -> Region {
-        let (width, height) = image.dimensions();
-        Region {
-            x0: 0,
-            y0: 0,
-            width,
-            height,
+            count => Err(self.ambiguous(count)),
         }
     }
 
-    /// The square of half side `half_px` around `centre` (project px), its corner aligned down
-    /// to 8 px and clipped to the image. `None` for `half_px` 0, a centre that is not finite
-    /// or outside the image, or a crop that would be the whole image anyway.
-    fn around(image: &GrayImage, centre: Vector2<f64>, half_px: u32) -> Option<Region> {
-        let (w, h) = image.dimensions();
-        let inside = centre.x.is_finite()
-            && centre.y.is_finite()
-            && centre.x >= 0.0
-            && centre.y >= 0.0
-            && centre.x < f64::from(w)
-            && centre.y < f64::from(h);
-        if half_px == 0 || !inside {
-            return None;
+    fn ambiguous(&self, count: usize) -> VisionError {
+        VisionError::Ambiguous {
+            count,
+            what: format!("{} id {}", self.config.family, self.config.follow_id),
         }
-        let half = f64::from(half_px);
-        // In range: clamped to [0, w] / [0, h] before the cast.
-        let lo = |c: f64, n: u32| ((c - half).floor().clamp(0.0, f64::from(n)) as u32) & !7;
-        let hi = |c: f64, n: u32| (c + half).ceil().clamp(0.0, f64::from(n)) as u32;
-        let (x0, y0) = (lo(centre.x, w), lo(centre.y, h));
-        let (x1, y1) = (hi(centre.x, w), hi(centre.y, h));
-        let r = Region {
-            x0,
-            y0,
-            width: x1.saturating_sub(x0),
-            height: y1.saturating_sub(y0),
-        };
-        (r.width < w || r.height < h).then_some(r)
-    }
-
-    /// Whether the tag `d` (found in this crop of `image`) lies inside it with a margin of
-    /// half its longest side (at least 8 px) from every crop edge that is not the image's own
-    /// edge: there the library's local threshold saw the same neighbourhood as in the whole
-    /// image. A tag cut by the crop may still decode, with its corners pulled by the cut.
-    fn holds_whole(&self, d: &Detection, image: &GrayImage) -> bool {
-        let Some(c) = d.corners else {
-            return false;
-        };
-        let side = (0..4)
-            .map(|k| (c[k] - c[(k + 1) % 4]).norm())
-            .fold(0.0, f64::max);
-        let m = (0.5 * side).max(8.0);
-        let (w, h) = image.dimensions();
-        let (x0, y0) = (f64::from(self.x0), f64::from(self.y0));
-        let (x1, y1) = (x0 + f64::from(self.width), y0 + f64::from(self.height));
-        c.iter().all(|p| {
-            (self.x0 == 0 || p.x - x0 >= m)
-                && (self.y0 == 0 || p.y - y0 >= m)
-                && (self.x0 + self.width >= w || x1 - p.x >= m)
-                && (self.y0 + self.height >= h || y1 - p.y >= m)
-        })
-    }
-}
-
-#[cfg(test)]
-mod region_tests {
-    use super::*;
-
-    #[test]
-    fn a_crop_is_aligned_clipped_and_none_when_it_would_not_help() {
-        let img = GrayImage::new(640, 480);
-        let r = Region::around(&img, Vector2::new(300.3, 200.9), 100).unwrap();
-        assert_eq!((r.x0, r.y0), (200, 96));
-        assert_eq!((r.x0 + r.width, r.y0 + r.height), (401, 301));
-        let edge = Region::around(&img, Vector2::new(5.0, 470.0), 50).unwrap();
-        assert_eq!(
-            (edge.x0, edge.y0, edge.width, edge.height),
-            (0, 416, 55, 64)
-        );
-        assert_eq!(Region::around(&img, Vector2::new(300.0, 200.0), 0), None);
-        assert_eq!(Region::around(&img, Vector2::new(-1.0, 200.0), 50), None);
-        assert_eq!(Region::around(&img, Vector2::new(f64::NAN, 2.0), 50), None);
-        assert_eq!(Region::around(&img, Vector2::new(320.0, 240.0), 400), None);
     }
 }
