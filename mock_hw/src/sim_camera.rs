@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::clock::SimClock;
 use crate::error::MockError;
-use crate::render::post::blur;
+use crate::render::post::{blur, blur_changed};
 use crate::render::{Exposure, RayModel, Renderer, Scene};
 use crate::sim_arm::TruthHandle;
 
@@ -84,25 +84,7 @@ impl<M: RayModel> SimStereo<M> {
         &self.renderers
     }
 
-    fn frame(&mut self, camera: usize, scene: &Scene) -> Frame {
-        let renderer = &mut self.renderers[camera];
-        let (w, h) = renderer.model().image_size();
-        let (reflectance, rois) = renderer.render_with_rois(scene);
-        let generation = renderer.static_generation();
-        let sigma = self.exposure.blur_sigma_px;
-        let base = match self.blurred_static[camera].take() {
-            Some((g, b)) if g == generation => b,
-            _ => blur(
-                &renderer.static_reflectance(),
-                w as usize,
-                h as usize,
-                sigma,
-            ),
-        };
-        let image = self
-            .exposure
-            .apply_changed(&reflectance, w, h, &base, &rois, &mut self.rng);
-        self.blurred_static[camera] = Some((generation, base));
+    fn frame(&self, image: image::GrayImage) -> Frame {
         Frame {
             image,
             timestamp: self.clock.now(),
@@ -111,7 +93,29 @@ impl<M: RayModel> SimStereo<M> {
     }
 }
 
-impl<M: RayModel> StereoCamera for SimStereo<M> {
+/// The blurred reflectance image of `scene` through `renderer`: only its regions of interest
+/// drawn and blurred anew over `cache`, the blurred static image of the renderer's static
+/// generation (rebuilt when that changes).
+fn blurred<M: RayModel>(
+    renderer: &mut Renderer<M>,
+    cache: &mut Option<(u64, Vec<f64>)>,
+    sigma_px: f64,
+    scene: &Scene,
+) -> Vec<f64> {
+    let (w, h) = renderer.model().image_size();
+    let (w, h) = (w as usize, h as usize);
+    let (reflectance, rois) = renderer.render_with_rois(scene);
+    let generation = renderer.static_generation();
+    let base = match cache.take() {
+        Some((g, b)) if g == generation => b,
+        _ => blur(&renderer.static_reflectance(), w, h, sigma_px),
+    };
+    let out = blur_changed(&reflectance, w, h, sigma_px, &base, &rois);
+    *cache = Some((generation, base));
+    out
+}
+
+impl<M: RayModel + Send> StereoCamera for SimStereo<M> {
     type Error = MockError;
 
     fn capture(&mut self) -> Result<StereoFrame, MockError> {
@@ -126,8 +130,23 @@ impl<M: RayModel> StereoCamera for SimStereo<M> {
         }
         self.clock.advance(self.frame_period);
         let scene = self.scene();
-        let left = self.frame(0, &scene);
-        let right = self.frame(1, &scene);
+        // Both images drawn at once on two threads (the renderers are independent); the noise
+        // is then drawn left first, from the one stream, as before.
+        let sigma = self.exposure.blur_sigma_px;
+        let [r0, r1] = &mut self.renderers;
+        let [c0, c1] = &mut self.blurred_static;
+        let (b0, b1) = std::thread::scope(|s| {
+            let right = s.spawn(|| blurred(r1, c1, sigma, &scene));
+            let left = blurred(r0, c0, sigma, &scene);
+            (left, right.join())
+        });
+        let b1 = b1.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        let size = |r: &Renderer<M>| r.model().image_size();
+        let ((w0, h0), (w1, h1)) = (size(&self.renderers[0]), size(&self.renderers[1]));
+        let left_image = self.exposure.sense(&b0, w0, h0, &mut self.rng);
+        let right_image = self.exposure.sense(&b1, w1, h1, &mut self.rng);
+        let left = self.frame(left_image);
+        let right = self.frame(right_image);
         self.sequence += 1;
         Ok(StereoFrame { left, right })
     }

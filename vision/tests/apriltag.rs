@@ -627,7 +627,10 @@ fn the_crop_around_the_prediction_finds_what_the_whole_image_finds() {
 
     // Out of view after a large tag: the decimated whole image finds nothing, a miss.
     let empty = Canvas::filled(640, 480, PLATE).to_gray(2.0, &mut rng);
-    assert!(cropped.find(&empty, Some(Vector2::new(-40.0, 100.0))).unwrap().is_none());
+    assert!(cropped
+        .find(&empty, Some(Vector2::new(-40.0, 100.0)))
+        .unwrap()
+        .is_none());
     assert!(cropped.last_stats().located_decimated);
     // After a small tag (under 32 px) the whole image is searched at full resolution.
     let mut canvas = Canvas::filled(640, 480, PLATE);
@@ -641,7 +644,9 @@ fn the_crop_around_the_prediction_finds_what_the_whole_image_finds() {
         &[],
     );
     let small = canvas.to_gray(1.0, &mut rng);
-    let s = cropped.find(&small, Some(Vector2::new(300.0, 200.0))).unwrap();
+    let s = cropped
+        .find(&small, Some(Vector2::new(300.0, 200.0)))
+        .unwrap();
     assert!(s.is_some() && cropped.last_stats().searched_roi);
     assert!(cropped.find(&empty, None).unwrap().is_none());
     assert!(!cropped.last_stats().located_decimated);

@@ -68,6 +68,7 @@ pub(super) fn tracker_of(rig: &Rig) -> Result<RigTracker> {
                 follow_id: f.id,
                 min_margin: f.min_margin,
                 roi_half_size_px: f.search_half_size_px,
+                locate_decimation: f.locate_decimation,
                 ..AprilTagConfig::default()
             })
             .context("fiducial: AprilTag tracker")?;

@@ -370,6 +370,10 @@ pub struct FiducialSection {
     /// (at least 8 px) inside the crop's edges; make the half side the tag's size in the image
     /// plus the prediction's error (the nominal models' before the Static fit) and that margin.
     pub search_half_size_px: u32,
+    /// After a miss there, the whole image is first searched at this decimation (2: a quarter
+    /// of the work) when the last tag seen was at least 32 px on a side, and a tag found is
+    /// measured again at full resolution around it; 1 = the whole image at full resolution.
+    pub locate_decimation: f32,
 }
 
 impl Default for FiducialSection {
@@ -385,6 +389,7 @@ impl Default for FiducialSection {
             blob_polarity: "dark".into(),
             min_margin: 30.0,
             search_half_size_px: 100,
+            locate_decimation: 2.0,
         }
     }
 }

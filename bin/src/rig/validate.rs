@@ -388,6 +388,12 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
     )?;
     c.range("fiducial.min_margin", fid.min_margin, 0.0, 1000.0)?;
     c.range(
+        "fiducial.locate_decimation",
+        f64::from(fid.locate_decimation),
+        1.0,
+        8.0,
+    )?;
+    c.range(
         "fiducial.search_half_size_px",
         f64::from(fid.search_half_size_px),
         0.0,

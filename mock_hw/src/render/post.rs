@@ -145,30 +145,10 @@ impl Exposure {
         self.sense(&blurred, w, h, rng)
     }
 
-    /// [`Self::apply`] for a reflectance image that differs only inside `changed` from one whose
-    /// blur is `base_blurred` ([`blur_changed`]); the same image to the bit, and the same draws.
-    pub fn apply_changed<R: Rng>(
-        &self,
-        reflectance: &[f64],
-        w: u32,
-        h: u32,
-        base_blurred: &[f64],
-        changed: &[Roi],
-        rng: &mut R,
-    ) -> GrayImage {
-        let blurred = blur_changed(
-            reflectance,
-            w as usize,
-            h as usize,
-            self.blur_sigma_px,
-            base_blurred,
-            changed,
-        );
-        self.sense(&blurred, w, h, rng)
-    }
-
-    /// Gain, black level, noise and clipping of a blurred reflectance image.
-    fn sense<R: Rng>(&self, blurred: &[f64], w: u32, h: u32, rng: &mut R) -> GrayImage {
+    /// Gain, black level, noise and clipping of a blurred `w × h` reflectance image (what
+    /// [`Self::apply`] does after the blur; with [`blur_changed`] for images that differ from a
+    /// known one only in regions).
+    pub fn sense<R: Rng>(&self, blurred: &[f64], w: u32, h: u32, rng: &mut R) -> GrayImage {
         let mut img = GrayImage::new(w, h);
         for (p, r) in img.pixels_mut().zip(blurred.iter().copied()) {
             let mut v = self.black_dn + r * (self.gain_dn - self.black_dn);
