@@ -6,177 +6,23 @@
 //! reason is logged); an arm or camera error stops the loop with
 //! [`HipsError::Hardware`] saying what was being done.
 
-use std::time::Duration;
-
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector2;
 
 use crate::camera::CameraModel;
 use crate::error::{HipsError, Result};
 pub use crate::estimate::Observation;
 use crate::estimate::{
     bundle_fit, static_fit, BundleEstimator, BundleOptions, BundleResult, CameraEstimator,
-    Corrections, Estimator, EstimatorKind, FitOptions, FitResult, Sample, WeightPolicy,
+    Estimator, EstimatorKind, FitResult, Sample,
 };
 use crate::hardware::{Arm, Detection, FiducialTracker, StereoCamera};
-use crate::planner::{take_up_waypoint, Kinematics, PlannerSettings};
-use crate::target::{Target, TargetEstimate};
-use crate::uncertainty::TargetUncertainty;
+use crate::planner::{take_up_waypoint, Kinematics};
+use crate::target::Target;
 
-/// Which stop of the arm an [`ObservationEvent`] reports.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum EventKind {
-    /// Preplan pose `index` (0-based, in the order of the pose list).
-    Preplan {
-        /// Index of the pose in the preplan list.
-        index: usize,
-    },
-    /// Approach step `step` (1 … N) of an On-Line approach.
-    Transition {
-        /// Step number j.
-        step: usize,
-    },
-}
-
-/// One observation as it happens, handed to the loop's observer before the loop uses it.
-#[derive(Debug, Clone, Copy)]
-pub struct ObservationEvent<'a> {
-    /// Which stop this is.
-    pub kind: EventKind,
-    /// The joint goal commanded for this stop (rad).
-    pub goal_rad: &'a [f64],
-    /// What was observed there (joints read back, pixels).
-    pub observation: &'a Observation,
-    /// The cameras' locked focus `[left, right]` at this stop ([`StereoCamera::focus`]).
-    pub focus: [Option<i64>; 2],
-}
-
-/// The error an observer returns to stop the loop (e.g. the dataset cannot be written, or the
-/// user pressed Ctrl-C).
-pub type ObserverError = Box<dyn std::error::Error + Send + Sync + 'static>;
-
-/// A callback told about every preplan and transition observation as soon as it is made
-/// (e.g. to append it to a flushed dataset). An error stops the loop with
-/// [`HipsError::Hardware`] naming the stop.
-pub type Observer =
-    Box<dyn FnMut(&ObservationEvent<'_>) -> std::result::Result<(), ObserverError> + Send>;
-
-/// Where the loop takes a fiducial's pixel from, for a detection that has corners (a tag).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum TagCentre {
-    /// The detector's centre: the intersection of the quad's diagonals in the distorted image.
-    Detector,
-    /// The centre recomputed from the four corners through the nominal camera models'
-    /// distortion ([`CameraModel::square_centre_px`]); the detector's centre without nominal
-    /// models or where that fails. The default: through a distorting lens the diagonals of a
-    /// large tag miss its centre by pixels.
-    #[default]
-    UndistortedCorners,
-}
-
-impl TagCentre {
-    /// The pixel of detection `d` by this rule; `model` is the camera's nominal model (none:
-    /// the detector's centre).
-    pub fn pixel(self, d: &Detection, model: Option<&CameraModel>) -> Vector2<f64> {
-        if self == TagCentre::Detector {
-            return d.center;
-        }
-        match (&d.corners, model) {
-            (Some(corners), Some(model)) => match model.square_centre_px(corners) {
-                Ok(q) if q.iter().all(|x| x.is_finite()) => q,
-                Ok(_) => d.center,
-                Err(e) => {
-                    tracing::debug!("keeping the detector's tag centre: {e}");
-                    d.center
-                }
-            },
-            _ => d.center,
-        }
-    }
-}
-
-/// Settings of the loop.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LoopSettings {
-    /// Time allowed for each arm move.
-    pub move_timeout: Duration,
-    /// Options of the camera fits (static and on-line).
-    pub fit: FitOptions,
-    /// Weights of eq. 2.
-    pub policy: WeightPolicy,
-    /// The transition trajectory.
-    pub planner: PlannerSettings,
-    /// Tool axis to ask the IK for (world, unit), if any.
-    pub tool_axis: Option<Vector3<f64>>,
-    /// Where a tag's pixel comes from.
-    pub tag_centre: TagCentre,
-    /// The estimator of [`HipsLoop::approach`].
-    pub estimator: EstimatorKind,
-    /// The kinematic corrections [`HipsLoop::bundle_fit`] and the bundle estimator may
-    /// estimate (those the data cannot carry are dropped by the rank test).
-    pub corrections: Corrections,
-}
-
-impl Default for LoopSettings {
-    fn default() -> Self {
-        Self {
-            move_timeout: Duration::from_secs(10),
-            fit: FitOptions::default(),
-            policy: WeightPolicy::paper(),
-            planner: PlannerSettings::default(),
-            tool_axis: None,
-            tag_centre: TagCentre::default(),
-            estimator: EstimatorKind::default(),
-            corrections: Corrections::default(),
-        }
-    }
-}
-
-/// The log of one approach step.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StepLog {
-    /// Step number j (1 … N).
-    pub step: usize,
-    /// The Cartesian goal of this step (world, m).
-    pub goal_m: Vector3<f64>,
-    /// Joints read back after the move (rad).
-    pub joints: Vec<f64>,
-    /// Number of joint moves the step was subdivided into.
-    pub moves: usize,
-    /// Whether the fiducial gave a sample, per camera.
-    pub sampled: [bool; 2],
-    /// Newest sample's residual with the refitted model (px), per camera.
-    pub newest_residual_px: [Option<f64>; 2],
-    /// RMS of the refit (px), per camera (when refitted).
-    pub rms_px: [Option<f64>; 2],
-    /// The target estimate after the refit.
-    pub target: TargetEstimate,
-    /// How far the target estimate moved in this step (m).
-    pub target_change_m: f64,
-    /// Predicted uncertainty of this step's target estimate from the step's refits (as
-    /// [`ApproachReport::predicted`]); `None` before both cameras have been refitted.
-    pub predicted: Option<TargetUncertainty>,
-}
-
-/// The outcome of an approach.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ApproachReport {
-    /// The final joint angles read back (rad).
-    pub final_joints: Vec<f64>,
-    /// The final target estimate.
-    pub target: TargetEstimate,
-    /// Per-step log.
-    pub steps: Vec<StepLog>,
-    /// Transition samples obtained, per camera.
-    pub samples: [usize; 2],
-    /// Whether the stop rule ended the approach before all N steps.
-    pub stopped_early: bool,
-    /// Predicted uncertainty of the final target from the final fits' covariance (noise-free
-    /// target pixels; for a frame target, as if its point were triangulated directly). `None`
-    /// when it cannot be computed (e.g. a camera never fitted).
-    pub predicted: Option<TargetUncertainty>,
-    /// The estimator that ran.
-    pub estimator: EstimatorKind,
-}
+pub use crate::loop_report::{
+    ApproachReport, EventKind, ObservationEvent, Observer, ObserverError, StepLog,
+};
+pub use crate::loop_settings::{LoopSettings, TagCentre};
 
 /// The HIPS loop over one arm, one stereo pair, one tracker and the nominal kinematics.
 pub struct HipsLoop<A, C, T, K> {

@@ -20,6 +20,8 @@ pub mod estimate;
 pub mod hardware;
 pub mod hips_loop;
 pub mod kinematics;
+pub mod loop_report;
+pub mod loop_settings;
 pub mod planner;
 pub mod preplan;
 pub mod safety;
