@@ -188,16 +188,8 @@ mod tests {
             Renderer::new(Pinhole::new(200.0, (64, 48)), settings),
         ];
         let scene_of: SceneFn = Box::new(|q: &[f64]| Scene {
-            fiducial: Some(Fiducial {
-                center: Slider.fiducial_position(q).unwrap_or_default(),
-                s_axis: Vector3::x(),
-                t_axis: Vector3::y(),
-                size_m: 0.04,
-                pattern: FiducialPattern::Disc,
-            }),
-            board: None,
-            background: None,
             sky: crate::render::scene::PLATE_REFLECTANCE,
+            ..disc_scene(q)
         });
         let exposure = Exposure {
             noise_sigma_dn: 0.0,
@@ -207,6 +199,22 @@ mod tests {
         let cams = SimStereo::new(renderers, exposure, arm.truth_handle(), scene_of, clock, 3)
             .fail_capture(1);
         (arm, cams)
+    }
+
+    /// The slider's 40 mm disc where the arm puts it, nothing else (sky 0).
+    fn disc_scene(q: &[f64]) -> Scene {
+        Scene {
+            fiducial: Some(Fiducial {
+                center: Slider.fiducial_position(q).unwrap_or_default(),
+                s_axis: Vector3::x(),
+                t_axis: Vector3::y(),
+                size_m: 0.04,
+                pattern: FiducialPattern::Disc,
+            }),
+            board: None,
+            background: None,
+            sky: 0.0,
+        }
     }
 
     /// Column of the centroid of darkness below the plate's white.
@@ -230,19 +238,12 @@ mod tests {
         let settings = RenderSettings::default();
         let model = || Pinhole::new(200.0, (64, 48));
         let scene_at = |q: &[f64]| Scene {
-            fiducial: Some(Fiducial {
-                center: Slider.fiducial_position(q).unwrap_or_default(),
-                s_axis: Vector3::x(),
-                t_axis: Vector3::y(),
-                size_m: 0.04,
-                pattern: FiducialPattern::Disc,
-            }),
-            board: None,
             background: Some(crate::render::Background {
                 point: Vector3::new(0.0, 0.0, 0.9),
                 normal: Vector3::new(0.0, 0.3, -1.0).normalize(),
             }),
             sky: 0.7,
+            ..disc_scene(q)
         };
         let exposure = Exposure::default();
         let mut cams = SimStereo::new(
