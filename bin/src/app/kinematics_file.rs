@@ -43,6 +43,22 @@ pub fn write_corrected_kinematics(
     for d in &bundle.dropped {
         lines.push_str(&format!("    {} not estimated: {}\n", d.name, d.reason));
     }
+    let c = &bundle.corners;
+    let corner_warning = c.warning(bundle.rms_px[0].max(bundle.rms_px[1]));
+    if c.views_fitted + c.views_unmatched > 0 {
+        lines.push_str(&format!(
+            "    tag corners: {} views fitted, {} unmatched{}\n",
+            c.views_fitted,
+            c.views_unmatched,
+            c.rms_px
+                .map(|r| format!(", RMS {r:.3} px"))
+                .unwrap_or_default()
+        ));
+    }
+    if let Some(w) = &corner_warning {
+        tracing::warn!("bundle fit: {w}");
+        lines.push_str(&format!("    warning: {w}\n"));
+    }
     let comment = format!(
         "{what}: the nominal chain with the bundle fit's corrections applied (zero offsets folded \
          into the joint origins); RMS {:.3} / {:.3} px",
@@ -58,6 +74,12 @@ pub fn write_corrected_kinematics(
         "corrections": corrections,
         "dropped": bundle.dropped.iter().map(|d| json!({"name": d.name, "reason": d.reason})).collect::<Vec<_>>(),
         "condition_number": bundle.condition_number,
+        "tag_corners": {
+            "views_fitted": c.views_fitted,
+            "views_unmatched": c.views_unmatched,
+            "rms_px": c.rms_px,
+            "warning": corner_warning,
+        },
     });
     Ok((doc, lines))
 }

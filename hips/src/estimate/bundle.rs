@@ -26,7 +26,7 @@ use crate::estimate::observation::Observation;
 use crate::estimate::problem::LmSettings;
 use crate::estimate::rank::{scaled_condition, scaled_svd};
 use crate::estimate::static_fit::FitResult;
-use crate::estimate::tag_corners::{corner_rows, match_corners, CornerMatch};
+use crate::estimate::tag_corners::{corner_rows, match_corners, CornerFit, CornerMatch};
 use crate::kinematics::{Chain, Perturbation};
 
 /// Which kinematic parameters (indices into `Chain::param_names()`) the bundle fit corrects.
@@ -108,6 +108,8 @@ pub struct BundleResult {
     pub condition_number: f64,
     /// Corrections asked for but not estimated, with the reason.
     pub dropped: Vec<DroppedCorrection>,
+    /// How the tag's corners were used (views fitted and unmatched, their RMS residual).
+    pub corners: CornerFit,
     /// Each camera's part of the fit as a [`FitResult`]: its model, its marginal block of the
     /// joint covariance (cameras and corrections together), its residuals in observation
     /// order (observations it saw). What [`crate::uncertainty`] predicts from.
@@ -542,6 +544,12 @@ fn solve(
             }
         }
     }
+    let corners = CornerFit::of(
+        &problem.corners,
+        observations,
+        chain.fiducial_corners().is_some() && options.tag_corners,
+        &r.as_slice()[row..],
+    );
     let rms = |v: &[Option<Vector2<f64>>]| {
         let s: f64 = v.iter().flatten().map(|e| e.norm_squared()).sum();
         (s / v.len().max(1) as f64).sqrt()
@@ -590,6 +598,7 @@ fn solve(
         kinematic_sigmas,
         covariance: cov,
         condition_number,
+        corners,
         fits: [fits[0].clone(), fits[1].clone()],
     })
 }

@@ -269,3 +269,34 @@ fn so101_gripper_offset_and_wrist_roll_zero_are_one_to_a_single_fiducial_but_not
     let b2 = bundle_fit(&nominal, &with, [&cams[0], &cams[1]], &off).unwrap();
     assert!(worst_tool_px(&b2, &truth, &cams, &held) > 1.0);
 }
+
+#[test]
+fn a_tag_face_that_is_not_the_printed_ones_is_named_in_the_corner_fit() {
+    // The rig says the tag faces along flange x where it faces along z: its corners cannot be
+    // fitted (unmatched, or fitted pixels worse than the centres). A wrong size alone is not
+    // such a sign: with every translation corrected the scale gauge absorbs it (`docs/estimation.md`).
+    let (nominal, cams) = so101_setup();
+    let mut d = Perturbation::zero(5);
+    d.joint_offset[4] = 0.03;
+    let truth = nominal.with_perturbation(&d).unwrap();
+    let obs = so101_observations(&nominal, &truth, &cams, 40, 5);
+    let options = BundleOptions::with_corrections(&nominal, &Corrections::All).unwrap();
+    let right = bundle_fit(&nominal, &obs, [&cams[0], &cams[1]], &options).unwrap();
+    assert_eq!(right.corners.views_fitted, 80);
+    assert!(right.corners.rms_px.unwrap() < 1e-4);
+    assert_eq!(right.corners.warning(right.rms_px[0].max(right.rms_px[1])), None);
+    let turned = nominal
+        .clone()
+        .with_fiducial_corners(
+            [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(a, b)| {
+                nalgebra::Vector3::new(0.0, 0.05 + 0.015 * a, 0.045 + 0.015 * b)
+            }),
+        )
+        .unwrap();
+    let wrong = bundle_fit(&turned, &obs, [&cams[0], &cams[1]], &options).unwrap();
+    let w = wrong
+        .corners
+        .warning(wrong.rms_px[0].max(wrong.rms_px[1]))
+        .unwrap_or_else(|| panic!("no warning: {:?} centre {:?}", wrong.corners, wrong.rms_px));
+    assert!(w.contains("normal"), "{w}");
+}

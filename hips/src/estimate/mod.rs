@@ -36,4 +36,5 @@ pub use problem::{LmSettings, ParamModel};
 pub use robust::{OutlierRejection, RobustLoss};
 pub use sample::Sample;
 pub use static_fit::{initial_model, static_fit, FitOptions, FitResult, Solver};
+pub use tag_corners::CornerFit;
 pub use weights::{TransitionWeights, WeightPolicy};

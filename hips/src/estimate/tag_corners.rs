@@ -102,6 +102,68 @@ pub(crate) fn corner_rows(matched: &CornerMatch) -> usize {
     8 * matched.iter().flatten().filter(|m| m.is_some()).count()
 }
 
+/// How a bundle fit used a tag's corners: what a user checks when the tag's size or directions
+/// in the rig file may be wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CornerFit {
+    /// Views (one camera at one observation) whose four corners were fitted.
+    pub views_fitted: usize,
+    /// Views whose detected corners matched none of the orderings of the chain's projected
+    /// corners (left to their centre).
+    pub views_unmatched: usize,
+    /// RMS residual of the fitted corners (px), `None` with none fitted.
+    pub rms_px: Option<f64>,
+}
+
+impl CornerFit {
+    /// The counts of `matched` for `observations` (with the chain's corners known), and the
+    /// RMS of the corner residuals `residuals` (px, two per corner).
+    pub(crate) fn of(
+        matched: &CornerMatch,
+        observations: &[Observation],
+        chain_has_corners: bool,
+        residuals: &[f64],
+    ) -> Self {
+        let views_fitted = matched.iter().flatten().filter(|m| m.is_some()).count();
+        let detected = observations
+            .iter()
+            .flat_map(|o| (0..2).filter(move |&k| o.corners[k].is_some() && o.pixels[k].is_some()))
+            .count();
+        let views_unmatched = if chain_has_corners {
+            detected - views_fitted.min(detected)
+        } else {
+            0
+        };
+        let rms_px = (!residuals.is_empty()).then(|| {
+            (residuals.iter().map(|r| r * r).sum::<f64>() / (residuals.len() / 2) as f64).sqrt()
+        });
+        Self {
+            views_fitted,
+            views_unmatched,
+            rms_px,
+        }
+    }
+
+    /// A warning when the corners fit much worse than the centres (`centre_rms_px`, px) or
+    /// many views went unmatched: the signs of a tag whose size or directions in the rig file
+    /// are not the printed tag's.
+    pub fn warning(&self, centre_rms_px: f64) -> Option<String> {
+        let views = self.views_fitted + self.views_unmatched;
+        let worse = self.rms_px.filter(|&r| r > (3.0 * centre_rms_px).max(1.0));
+        let unmatched = views > 0 && 4 * self.views_unmatched > views;
+        (worse.is_some() || unmatched).then(|| {
+            format!(
+                "the tag's corners fit {} px RMS against {centre_rms_px:.2} px for its centre and \
+                 {} of {views} views matched no ordering of the corners: check [fiducial] \
+                 size_mm (the black square), offset_mm, normal and up against the printed tag, \
+                 or set [hips] tag_corners = false",
+                self.rms_px.map_or("no".to_string(), |r| format!("{r:.2}")),
+                self.views_unmatched
+            )
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -111,6 +173,28 @@ mod tests {
             let (s, c) = angle.sin_cos();
             centre + half * Vector2::new(c * a - s * b, s * a + c * b)
         })
+    }
+
+    #[test]
+    fn a_corner_fit_much_worse_than_the_centres_is_named() {
+        let good = CornerFit {
+            views_fitted: 80,
+            views_unmatched: 0,
+            rms_px: Some(0.4),
+        };
+        assert_eq!(good.warning(0.3), None);
+        let worse = CornerFit {
+            rms_px: Some(2.5),
+            ..good
+        };
+        let w = worse.warning(0.3).unwrap();
+        assert!(w.contains("2.50 px") && w.contains("size_mm"), "{w}");
+        let unmatched = CornerFit {
+            views_fitted: 10,
+            views_unmatched: 70,
+            rms_px: Some(0.4),
+        };
+        assert!(unmatched.warning(0.3).unwrap().contains("70 of 80 views"));
     }
 
     #[test]
