@@ -284,13 +284,15 @@ fn a_tag_face_that_is_not_the_printed_ones_is_named_in_the_corner_fit() {
     let right = bundle_fit(&nominal, &obs, [&cams[0], &cams[1]], &options).unwrap();
     assert_eq!(right.corners.views_fitted, 80);
     assert!(right.corners.rms_px.unwrap() < 1e-4);
-    assert_eq!(right.corners.warning(right.rms_px[0].max(right.rms_px[1])), None);
+    assert_eq!(
+        right.corners.warning(right.rms_px[0].max(right.rms_px[1])),
+        None
+    );
     let turned = nominal
         .clone()
         .with_fiducial_corners(
-            [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(a, b)| {
-                nalgebra::Vector3::new(0.0, 0.05 + 0.015 * a, 0.045 + 0.015 * b)
-            }),
+            [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+                .map(|(a, b)| nalgebra::Vector3::new(0.0, 0.05 + 0.015 * a, 0.045 + 0.015 * b)),
         )
         .unwrap();
     let wrong = bundle_fit(&turned, &obs, [&cams[0], &cams[1]], &options).unwrap();
