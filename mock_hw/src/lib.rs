@@ -1,4 +1,5 @@
-//! Simulated hardware: arm, stereo cameras, and byte-level Dynamixel and Feetech emulators.
+//! Simulated hardware: arm, stereo cameras, and byte-level Dynamixel and Feetech emulators;
+//! the simulator's truth (the paper arm in closed form, its unmodelled errors, drifted cameras).
 
 pub mod chain_truth;
 pub mod clock;
@@ -7,17 +8,21 @@ pub mod fault;
 pub mod feetech_emu;
 pub mod look_at;
 pub mod oracle;
+pub mod paper_arm;
+pub mod paper_cameras;
 pub mod render;
 pub mod servo_emu;
 pub mod sim_arm;
 pub mod sim_camera;
-pub mod study;
 #[cfg(test)]
 mod testutil;
+pub mod unmodelled;
 
 pub use clock::SimClock;
 pub use error::MockError;
 pub use fault::{Fault, FaultPlan};
 pub use oracle::OracleStereo;
+pub use paper_arm::PaperArm;
 pub use sim_arm::{GravitySag, SimArm, SimArmConfig, TruthHandle, TruthKinematics};
 pub use sim_camera::{SceneFn, SimStereo};
+pub use unmodelled::Unmodelled;

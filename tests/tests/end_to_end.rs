@@ -22,13 +22,14 @@ use hips::hips_loop::{HipsLoop, LoopSettings};
 use hips::kinematics::{Chain, IkOptions};
 use hips::planner::Kinematics;
 use hips::target::Target;
+use hips_study::run::study_preplan;
+use hips_study::{StudySetup, Variant};
+use mock_hw::paper_arm::TRUTH_LENGTHS_M;
 use mock_hw::render::{
     Exposure, FiducialPattern, Outside, RenderSettings, Renderer, Scene, TagPattern,
 };
 use mock_hw::servo_emu::{EmulatorConfig, ServoEmulator, ServoModel};
-use mock_hw::study::paper_arm::TRUTH_LENGTHS_M;
-use mock_hw::study::run::study_preplan;
-use mock_hw::study::{PaperArm, StudySetup, Variant};
+use mock_hw::PaperArm;
 use mock_hw::{SceneFn, SimArm, SimClock, SimStereo, TruthHandle};
 use nalgebra::Vector3;
 use vision::apriltag::{AprilTagConfig, AprilTagTracker};
@@ -102,7 +103,7 @@ fn setup(preplan: usize) -> StudySetup {
     s.preplan_poses = preplan;
     // The whole joint space (the study's default keeps to the IK's working branch, which
     // suits the paper's target grid but leaves this rendered rig's fit 40 % worse).
-    s.preplan_family = mock_hw::study::PreplanFamily::FullJointSpace;
+    s.preplan_family = hips_study::PreplanFamily::FullJointSpace;
     // Inside the servo driver's limits (±3 rad) too.
     s.arm.limits_rad = vec![(-3.0, 3.0); 4];
     s

@@ -58,7 +58,14 @@ fn workspace_deps() -> BTreeMap<String, (BTreeSet<String>, BTreeSet<String>)> {
     map
 }
 
-const WORKSPACE: &[&str] = &["hips", "vision", "drivers", "mock_hw", "hips-bin"];
+const WORKSPACE: &[&str] = &[
+    "hips",
+    "vision",
+    "drivers",
+    "mock_hw",
+    "hips-study",
+    "hips-bin",
+];
 
 #[test]
 fn the_core_depends_on_no_hardware_and_no_workspace_crate() {
@@ -92,6 +99,30 @@ fn edge_crates_depend_on_the_core_only() {
         // …but the simulation never depends on what it checks, not even in its tests.
         if edge == "mock_hw" {
             assert!(!dev.contains("drivers") && !dev.contains("vision"));
+        }
+    }
+}
+
+#[test]
+fn the_study_sits_on_the_simulation_and_only_the_application_uses_it() {
+    let deps = workspace_deps();
+    let (normal, _) = &deps["hips-study"];
+    for needed in ["hips", "mock_hw", "vision"] {
+        assert!(
+            normal.contains(needed),
+            "hips-study must depend on {needed}"
+        );
+    }
+    assert!(
+        !normal.contains("drivers") && !normal.contains("hips-bin"),
+        "hips-study runs on simulated hardware only"
+    );
+    for (name, (normal, dev)) in &deps {
+        if name != "hips-bin" && name != "hips-integration-tests" {
+            assert!(
+                !normal.contains("hips-study") && !dev.contains("hips-study"),
+                "{name} must not depend on hips-study"
+            );
         }
     }
 }

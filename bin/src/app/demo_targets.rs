@@ -9,9 +9,9 @@ use anyhow::{bail, Context, Result};
 use hips::chain_kinematics::ChainKinematics;
 use hips::kinematics::{IkOptions, OrientationConstraint};
 use hips::planner::Kinematics;
+use hips_study::paper_target_grid;
 use mock_hw::oracle::inside_image;
 use mock_hw::render::RayModel;
-use mock_hw::study::paper_target_grid;
 use nalgebra::{Vector2, Vector3};
 
 use super::hardware::{MockTruth, TruthArm};

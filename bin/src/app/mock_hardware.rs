@@ -13,10 +13,10 @@ use hips::chain_kinematics::ChainKinematics;
 use hips::hardware::{Frame, StereoCamera, StereoFrame};
 use image::GrayImage;
 use mock_hw::chain_truth::{ChainTruth, FlangeTag};
+use mock_hw::paper_arm::NOMINAL_LENGTHS_M;
+use mock_hw::paper_cameras::drifted;
 use mock_hw::render::{Background, FiducialPattern, Scene, TagPattern, TargetBoard};
-use mock_hw::study::cameras::drifted;
-use mock_hw::study::paper_arm::NOMINAL_LENGTHS_M;
-use mock_hw::study::PaperArm;
+use mock_hw::PaperArm;
 use mock_hw::{MockError, OracleStereo, SimArmConfig, SimClock, TruthHandle, TruthKinematics};
 use nalgebra::{Isometry3, UnitQuaternion, Vector2, Vector3};
 

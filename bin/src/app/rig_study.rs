@@ -25,8 +25,8 @@
 
 use anyhow::{bail, Context, Result};
 use hips::estimate::EstimatorKind;
-use mock_hw::study::run::{PreplanSummary, StudyTarget};
-use mock_hw::study::{ErrorStats, MethodOutcome, StudyReport};
+use hips_study::run::{PreplanSummary, StudyTarget};
+use hips_study::{ErrorStats, MethodOutcome, StudyReport};
 use nalgebra::Vector3;
 
 use super::demo_targets::{chosen_targets, is_paper_arm, start_pose_rad, CuedTarget, TargetChoice};

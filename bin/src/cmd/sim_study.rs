@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Args as ClapArgs, ValueEnum};
 use hips::hips_loop::TagCentre;
-use mock_hw::study::{
+use hips_study::{
     run_study, Method, PreplanFamily, RunOptions, StudyArm, StudyReport, StudySetup, Variant,
 };
 use mock_hw::{OracleStereo, SimArm, SimClock};
@@ -17,7 +17,8 @@ use crate::app::demo_targets::TargetChoice;
 use crate::app::mock_rig::rig_or_default;
 use crate::app::rig_study::{run_rig_study, RigStudyOptions};
 use crate::rig::LoadedRig;
-use crate::study::{plot, realistic, report};
+use crate::study::{plot, report};
+use hips_study::realistic;
 
 /// Targets of a rig study when `--targets` is not given.
 const RIG_TARGETS: usize = 10;

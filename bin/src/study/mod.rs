@@ -1,7 +1,4 @@
-//! The parts of `hips sim-study` that need more than `hips` and `mock_hw`: the realistic
-//! variant's image sensor (rendered frames + the AprilTag tracker of `vision`), the tables,
-//! JSON and plots.
+//! How `hips sim-study` shows a study (`hips_study`): the tables, JSON and plots.
 
 pub mod plot;
-pub mod realistic;
 pub mod report;

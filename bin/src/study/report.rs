@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use mock_hw::study::{ErrorStats, StudyReport};
+use hips_study::{ErrorStats, StudyReport};
 use serde_json::{json, Map, Value};
 
 /// The paper's Table 2 values (mean, 3σ), for the table's reference column.

@@ -24,9 +24,9 @@ impl RayModel for CameraModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::paper_cameras::{h_prime, paper_left_camera, v_prime};
     use crate::render::scene::{Fiducial, FiducialPattern, Scene, PLATE_REFLECTANCE};
     use crate::render::{Outside, RenderSettings, Renderer};
-    use crate::study::cameras::{h_prime, paper_left_camera, v_prime};
 
     #[test]
     fn rendered_disc_centre_matches_the_model_projection() {

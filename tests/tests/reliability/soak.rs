@@ -29,10 +29,10 @@ use hips::hips_loop::{HipsLoop, LoopSettings};
 use hips::planner::{Kinematics, PlannerSettings};
 use hips::target::Target;
 use hips::HipsError;
+use hips_study::run::{study_ik, study_preplan};
+use hips_study::{StudyError, StudySetup, Variant};
 use image::GrayImage;
-use mock_hw::study::paper_arm::PaperArm;
-use mock_hw::study::run::{study_ik, study_preplan};
-use mock_hw::study::{StudySetup, Variant};
+use mock_hw::paper_arm::PaperArm;
 use mock_hw::{Fault, FaultPlan, MockError, OracleStereo, SimArm, SimClock, TruthHandle};
 use nalgebra::{Vector2, Vector3};
 use rand::{Rng, SeedableRng};
@@ -217,12 +217,23 @@ fn core_error(e: MockError) -> HipsError {
     }
 }
 
+fn study_error(e: StudyError) -> HipsError {
+    match e {
+        StudyError::Mock(m) => core_error(m),
+        StudyError::Hips(h) => h,
+        other => HipsError::InvalidSetting {
+            what: "nominal paper arm".into(),
+            reason: other.to_string(),
+        },
+    }
+}
+
 impl Kinematics for NominalArm {
     fn dof(&self) -> usize {
         4
     }
     fn fiducial_position(&self, q: &[f64]) -> hips::Result<Vector3<f64>> {
-        self.setup.nominal_arm.fk(q).map_err(core_error)
+        self.setup.nominal_arm.fk(q).map_err(study_error)
     }
     fn inverse(
         &self,
@@ -230,7 +241,7 @@ impl Kinematics for NominalArm {
         _tool_axis: Option<&Vector3<f64>>,
         _seed: &[f64],
     ) -> hips::Result<Vec<f64>> {
-        let q = study_ik(&self.setup, &self.setup.nominal_arm, target_m).map_err(core_error)?;
+        let q = study_ik(&self.setup, &self.setup.nominal_arm, target_m).map_err(study_error)?;
         for (j, (v, (lo, hi))) in q.iter().zip(LIMITS_RAD).enumerate() {
             if *v < lo || *v > hi {
                 return Err(HipsError::JointLimit {

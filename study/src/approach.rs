@@ -9,13 +9,13 @@ use hips::hips_loop::Observation;
 use hips::target::triangulate_pixel;
 use nalgebra::Vector3;
 
-use super::nominal::{NominalArm, StudyIk};
-use super::run::{
+use crate::error::StudyError;
+use crate::nominal::{NominalArm, StudyIk};
+use crate::run::{
     move_arm, sample_at, study_ik, FiducialSensor, Sampled, StereoPx, StudyArm, StudyBundle,
 };
-use super::setup::StudySetup;
-use crate::error::MockError;
-use crate::render::RayModel;
+use crate::setup::StudySetup;
+use mock_hw::render::RayModel;
 
 /// What a method needs besides the hardware.
 pub struct MethodContext<'a> {
@@ -47,7 +47,7 @@ impl MethodContext<'_> {
         &self,
         models: &[CameraModel; 2],
         arm: &mut StudyArm,
-    ) -> Result<Vector3<f64>, MockError> {
+    ) -> Result<Vector3<f64>, StudyError> {
         self.place_with(models, &self.setup.nominal_arm, arm)
     }
 
@@ -57,7 +57,7 @@ impl MethodContext<'_> {
         models: &[CameraModel; 2],
         kinematics: &NominalArm,
         arm: &mut StudyArm,
-    ) -> Result<Vector3<f64>, MockError> {
+    ) -> Result<Vector3<f64>, StudyError> {
         let t = triangulate_pixel([&models[0], &models[1]], self.cue_px)?;
         let q = study_ik(self.setup, kinematics, &t)?;
         move_arm(self.setup, arm, &q)?;
@@ -76,10 +76,10 @@ impl MethodContext<'_> {
         arm: &mut StudyArm,
         sensor: &mut dyn FiducialSensor,
         local: LocalCorrection,
-    ) -> Result<MethodRun, MockError> {
+    ) -> Result<MethodRun, StudyError> {
         let setup = self.setup;
         let Some(start) = self.bundle else {
-            return Err(MockError::Config(
+            return Err(StudyError::Config(
                 "online bundle without a preplan bundle fit".into(),
             ));
         };
@@ -137,7 +137,7 @@ impl MethodContext<'_> {
         sensor: &mut dyn FiducialSensor,
         policy: WeightPolicy,
         fit_options: &FitOptions,
-    ) -> Result<MethodRun, MockError> {
+    ) -> Result<MethodRun, StudyError> {
         let setup = self.setup;
         let mut est = [
             OnlineEstimator::new(
@@ -205,7 +205,7 @@ impl FiducialSensor for SensorRef<'_> {
         &mut self,
         truth_fiducial_m: &Vector3<f64>,
         predicted_px: Option<StereoPx>,
-    ) -> Result<Option<StereoPx>, MockError> {
+    ) -> Result<Option<StereoPx>, StudyError> {
         self.0.observe(truth_fiducial_m, predicted_px)
     }
 

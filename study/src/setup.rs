@@ -3,12 +3,12 @@
 use hips::camera::CameraModel;
 use nalgebra::Vector3;
 
-use super::cameras::{drifted, paper_camera_pair};
-use super::nominal::NominalArm;
-use super::paper_arm::{PaperArm, TRUTH_LENGTHS_M};
-use super::unmodelled::{Unmodelled, SAG_RAD};
-use crate::error::MockError;
-use crate::sim_arm::{GravitySag, SimArmConfig};
+use crate::error::StudyError;
+use crate::nominal::NominalArm;
+use mock_hw::paper_arm::{PaperArm, TRUTH_LENGTHS_M};
+use mock_hw::paper_cameras::{drifted, paper_camera_pair};
+use mock_hw::sim_arm::{GravitySag, SimArmConfig};
+use mock_hw::unmodelled::{Unmodelled, SAG_RAD};
 
 /// Which version of the study is run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -22,7 +22,7 @@ pub enum Variant {
     /// fiducial detector (the detector is supplied by the caller).
     Realistic,
     /// As `Paper` (exact cameras, oracle with 0.5 px), with truth-arm errors no method models
-    /// ([`super::unmodelled`]): tilted pitch axes, a lateral elbow offset, a periodic gear
+    /// ([`mock_hw::unmodelled`]): tilted pitch axes, a lateral elbow offset, a periodic gear
     /// error, and gravity sag ([`SimArmConfig::sag`], growing with the reach).
     Unmodelled,
 }
@@ -111,7 +111,7 @@ pub struct StudySetup {
 
 impl StudySetup {
     /// The protocol's set-up for `variant`, noise and arm seeded by `seed`.
-    pub fn new(variant: Variant, seed: u64) -> Result<Self, MockError> {
+    pub fn new(variant: Variant, seed: u64) -> Result<Self, StudyError> {
         let nominal_arm = NominalArm::paper();
         let mut truth_arm = PaperArm::new(TRUTH_LENGTHS_M)?;
         if variant == Variant::Unmodelled {

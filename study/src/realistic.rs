@@ -19,12 +19,15 @@ use mock_hw::render::RayModel;
 use mock_hw::render::{
     Background, Exposure, FiducialPattern, RenderSettings, Renderer, Scene, TagPattern,
 };
-use mock_hw::study::{
-    FiducialSensor, PaperArm, StereoPx, StudyArm, StudySetup, REALISTIC_TAG_SIZE_M,
-};
-use mock_hw::{MockError, SceneFn, SimArm, SimClock, SimStereo};
+use mock_hw::{PaperArm, SceneFn, SimArm, SimClock, SimStereo};
+
+use crate::{FiducialSensor, StereoPx, StudyArm, StudyError, StudySetup, REALISTIC_TAG_SIZE_M};
 use nalgebra::{Vector2, Vector3};
 use vision::apriltag::{AprilTagConfig, AprilTagTracker};
+
+/// Half the side (px) of the crop around the predicted tag the tracker searches first: a rig's
+/// default (`[fiducial] search_half_size_px`).
+pub const SEARCH_HALF_SIZE_PX: u32 = 100;
 
 /// Depth of the floor below the arm's base (m, +z down): out of the paper arm's reach.
 pub const FLOOR_Z_M: f64 = 0.80;
@@ -96,10 +99,10 @@ impl FiducialSensor for ImageSensor {
         &mut self,
         truth_fiducial_m: &Vector3<f64>,
         predicted_px: Option<StereoPx>,
-    ) -> Result<Option<StereoPx>, MockError> {
+    ) -> Result<Option<StereoPx>, StudyError> {
         let frames = self.cameras.capture()?;
         self.captures += 1;
-        let sensor_err = |e: vision::VisionError| MockError::Sensor(format!("AprilTag: {e}"));
+        let sensor_err = |e: vision::VisionError| StudyError::Sensor(format!("AprilTag: {e}"));
         let l = self
             .tracker
             .find(&frames.left.image, predicted_px.map(|p| p[0]))
@@ -125,7 +128,7 @@ impl FiducialSensor for ImageSensor {
 }
 
 /// The scene for the truth arm at link angles `q`.
-fn scene_of(truth: PaperArm, tag_size_m: f64) -> Result<SceneFn, MockError> {
+fn scene_of(truth: PaperArm, tag_size_m: f64) -> Result<SceneFn, StudyError> {
     let tag = TagPattern::tag36h11(0)?;
     Ok(Box::new(move |q: &[f64]| {
         let fiducial = truth.flange_fiducial(
@@ -153,7 +156,7 @@ pub fn realistic_rig(
     setup: &StudySetup,
     seed: u64,
     tag_centre: TagCentre,
-) -> Result<(StudyArm, ImageSensor), MockError> {
+) -> Result<(StudyArm, ImageSensor), StudyError> {
     let clock = SimClock::new();
     let arm = SimArm::new(setup.truth_arm.clone(), setup.arm.clone(), clock.clone())?;
     let settings = RenderSettings::default();
@@ -174,10 +177,10 @@ pub fn realistic_rig(
     );
     let tracker = AprilTagTracker::new(AprilTagConfig {
         follow_id: 0,
-        roi_half_size_px: crate::rig::FiducialSection::default().search_half_size_px,
+        roi_half_size_px: SEARCH_HALF_SIZE_PX,
         ..AprilTagConfig::default()
     })
-    .map_err(|e| MockError::Sensor(format!("AprilTag tracker: {e}")))?;
+    .map_err(|e| StudyError::Sensor(format!("AprilTag tracker: {e}")))?;
     Ok((
         arm,
         ImageSensor {

@@ -2,10 +2,10 @@
 //! rendering one 640 × 480 frame of the realistic scene.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use hips_study::{run_study, RunOptions, StudySetup, Variant};
 use mock_hw::render::{
     Background, Fiducial, FiducialPattern, RenderSettings, Renderer, Scene, TagPattern,
 };
-use mock_hw::study::{run_study, RunOptions, StudySetup, Variant};
 use mock_hw::{OracleStereo, SimArm, SimClock};
 use nalgebra::Vector3;
 

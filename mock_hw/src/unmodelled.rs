@@ -102,7 +102,7 @@ mod tests {
             lateral_offset_m: 0.0,
             gear: [(0.0, 0.0); 4],
         };
-        let arm = crate::study::PaperArm::new(l).unwrap();
+        let arm = crate::paper_arm::PaperArm::new(l).unwrap();
         let u = Unmodelled::for_seed(1);
         assert_ne!(u, Unmodelled::for_seed(2));
         for q in [[0.1, 0.3, 0.9, 0.2], [-0.4, 0.1, 1.4, -0.3], [0.0; 4]] {

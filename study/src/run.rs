@@ -14,19 +14,20 @@ use hips::hips_loop::Observation;
 use nalgebra::{Vector2, Vector3};
 use serde::Serialize;
 
-use super::approach::MethodContext;
-use super::methods::Method;
-use super::nominal::{NominalArm, StudyKinematics};
-use super::paper_arm::PaperArm;
-use super::setup::{PreplanFamily, StudySetup};
-use super::stats::ErrorStats;
-use super::targets::paper_target_grid;
-use crate::error::MockError;
-use crate::oracle::{inside_image, OracleStereo};
-use crate::render::RayModel;
-use crate::sim_arm::SimArm;
+use crate::approach::MethodContext;
+use crate::error::StudyError;
+use crate::methods::Method;
+use crate::nominal::{NominalArm, StudyKinematics};
+use crate::setup::{PreplanFamily, StudySetup};
+use crate::stats::ErrorStats;
+use crate::targets::paper_target_grid;
 use hips::planner::take_up_waypoint;
 use hips::preplan::{generate_preplan, PreplanOptions};
+use mock_hw::oracle::{inside_image, OracleStereo};
+use mock_hw::paper_arm::PaperArm;
+use mock_hw::render::RayModel;
+use mock_hw::sim_arm::SimArm;
+use mock_hw::MockError;
 
 /// Stereo pixels (left, right) of one point.
 pub type StereoPx = [Vector2<f64>; 2];
@@ -46,7 +47,7 @@ pub trait FiducialSensor {
         &mut self,
         truth_fiducial_m: &Vector3<f64>,
         predicted_px: Option<StereoPx>,
-    ) -> Result<Option<StereoPx>, MockError>;
+    ) -> Result<Option<StereoPx>, StudyError>;
 
     /// Restart the sensor's noise from `stream`. The study calls it before every method on
     /// every target with a stream of (seed, target) only, so all methods meet the same noise
@@ -61,7 +62,7 @@ impl<M: RayModel> FiducialSensor for OracleStereo<M> {
         &mut self,
         truth_fiducial_m: &Vector3<f64>,
         _predicted_px: Option<StereoPx>,
-    ) -> Result<Option<StereoPx>, MockError> {
+    ) -> Result<Option<StereoPx>, StudyError> {
         Ok(OracleStereo::observe(self, truth_fiducial_m))
     }
 
@@ -176,16 +177,16 @@ pub fn study_ik<K: StudyKinematics>(
     setup: &StudySetup,
     arm: &K,
     goal_m: &Vector3<f64>,
-) -> Result<Vec<f64>, MockError> {
+) -> Result<Vec<f64>, StudyError> {
     let q = arm.ik_at(goal_m, setup.tool_pitch_rad, true)?.to_vec();
     for (j, (v, (lo, hi))) in q.iter().zip(arm.joint_limits_rad()).enumerate() {
         if *v < lo || *v > hi {
-            return Err(MockError::JointLimit {
+            return Err(StudyError::Mock(MockError::JointLimit {
                 joint: j,
                 goal_rad: *v,
                 min_rad: lo,
                 max_rad: hi,
-            });
+            }));
         }
     }
     Ok(q)
@@ -221,7 +222,7 @@ type ToJoints = Box<dyn Fn(&[f64]) -> Vec<f64>>;
 /// The study's preplan: 40 poses from the generator over the set-up's [`PreplanFamily`],
 /// visibility judged with the nominal chain and cameras, 20 px inside the image border (and,
 /// for a flat fiducial, facing both cameras within `max_view_angle_rad`).
-pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f64>>, MockError> {
+pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f64>>, StudyError> {
     let limits = setup.arm.limits_rad.clone();
     // Generator coordinates → joints.
     let (coord_limits, to_joints): (Vec<(f64, f64)>, ToJoints) = match setup.preplan_family {
@@ -232,7 +233,7 @@ pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f6
         } => {
             let mut l = limits.clone();
             if l.len() != 4 {
-                return Err(MockError::Config(format!(
+                return Err(StudyError::Config(format!(
                     "working-branch preplan needs the 4-joint paper arm, got {} joints",
                     l.len()
                 )));
@@ -306,7 +307,7 @@ pub(super) fn move_arm(
     setup: &StudySetup,
     arm: &mut StudyArm,
     q_goal: &[f64],
-) -> Result<Vec<f64>, MockError> {
+) -> Result<Vec<f64>, StudyError> {
     if setup.backlash_takeup_rad > 0.0 {
         let now = arm.read_joints()?;
         let lower: Vec<f64> = setup.arm.limits_rad.iter().map(|l| l.0).collect();
@@ -314,7 +315,7 @@ pub(super) fn move_arm(
             arm.move_to(&w, MOVE_TIMEOUT)?;
         }
     }
-    arm.move_to(q_goal, MOVE_TIMEOUT)
+    Ok(arm.move_to(q_goal, MOVE_TIMEOUT)?)
 }
 
 /// One observation: move, read the joints, observe; the prediction handed to the sensor uses
@@ -326,7 +327,7 @@ pub(super) fn sample_at<S: FiducialSensor>(
     sensor: &mut S,
     models: &[CameraModel; 2],
     q_goal: &[f64],
-) -> Result<Sampled, MockError> {
+) -> Result<Sampled, StudyError> {
     let reading = move_arm(setup, arm, q_goal)?;
     let point = kinematics.fk(&reading)?;
     let truth_p = arm.truth_fiducial_position()?;
@@ -347,7 +348,7 @@ pub fn run_study<S: FiducialSensor>(
     arm: &mut StudyArm,
     sensor: &mut S,
     options: &RunOptions,
-) -> Result<StudyReport, MockError> {
+) -> Result<StudyReport, StudyError> {
     // Targets.
     let grid = paper_target_grid();
     let indices: Vec<usize> = options
@@ -359,7 +360,9 @@ pub fn run_study<S: FiducialSensor>(
     let mut not_visible = Vec::new();
     for i in indices {
         let Some(t) = grid.get(i) else {
-            return Err(MockError::Config(format!("grid index {i} is not in 0..60")));
+            return Err(StudyError::Config(format!(
+                "grid index {i} is not in 0..60"
+            )));
         };
         let nominal = study_ik(setup, &setup.nominal_arm, t);
         let truth = study_ik(setup, &setup.truth_arm, t);
@@ -433,7 +436,7 @@ pub fn run_study<S: FiducialSensor>(
     let mut trace = None;
     for (grid_index, target) in &targets {
         let cue_px = project_pair(&setup.truth_cameras, target, -1e9)
-            .ok_or_else(|| MockError::Config(format!("target {grid_index} does not project")))?;
+            .ok_or_else(|| StudyError::Config(format!("target {grid_index} does not project")))?;
         for (method, outcome) in options.methods.iter().zip(methods.iter_mut()) {
             sensor.reseed(noise_stream(seed, *grid_index));
             let ctx = MethodContext {
@@ -511,7 +514,7 @@ pub fn preplan_bundle(
     setup: &StudySetup,
     observations: &[Observation],
     start: &[CameraModel; 2],
-) -> Result<StudyBundle, MockError> {
+) -> Result<StudyBundle, StudyError> {
     let chain = setup.nominal_arm.chain();
     let options = BundleOptions::with_corrections(chain, &Corrections::default())?;
     let fit = bundle_fit(chain, observations, [&start[0], &start[1]], &options)?;

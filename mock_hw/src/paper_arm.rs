@@ -9,10 +9,10 @@
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
-use super::unmodelled::Unmodelled;
 use crate::error::MockError;
 use crate::render::{Fiducial, FiducialPattern};
 use crate::sim_arm::TruthKinematics;
+use crate::unmodelled::Unmodelled;
 
 /// Nominal link lengths (m).
 pub const NOMINAL_LENGTHS_M: [f64; 3] = [0.35, 0.30, 0.10];

@@ -1,5 +1,5 @@
 //! The study's nominal kinematics: the code users run, `hips::kinematics`, not the simulator's
-//! own closed form ([`super::paper_arm`], which stays the truth).
+//! own closed form ([`mock_hw::paper_arm`], which stays the truth).
 //!
 //! FK is `Chain::fiducial_position` of `Chain::paper_arm()` (or a corrected chain, e.g. from a
 //! bundle fit). IK is `hips::kinematics::paper_arm_ik` (closed form, exact for the unperturbed
@@ -13,8 +13,9 @@ use hips::kinematics::{
 };
 use nalgebra::{Rotation3, Vector3};
 
-use super::paper_arm::PaperArm;
-use crate::error::MockError;
+use crate::error::StudyError;
+use mock_hw::paper_arm::PaperArm;
+use mock_hw::MockError;
 
 /// Tolerance of the damped-least-squares IK of a corrected chain (m; rad for the pitch).
 const CORRECTED_IK_TOLERANCE: f64 = 1e-10;
@@ -41,7 +42,7 @@ impl NominalArm {
     }
 
     /// `Chain::paper_arm_with_lengths(lengths_m)` (m).
-    pub fn with_lengths(lengths_m: [f64; 3]) -> Result<Self, MockError> {
+    pub fn with_lengths(lengths_m: [f64; 3]) -> Result<Self, StudyError> {
         Ok(Self {
             chain: Chain::paper_arm_with_lengths(lengths_m)?,
             closed_form_lengths_m: Some(lengths_m),
@@ -74,12 +75,12 @@ impl NominalArm {
     }
 
     /// Fiducial (= tool point) position (m, world) at joints `q` (rad).
-    pub fn fk(&self, q: &[f64]) -> Result<Vector3<f64>, MockError> {
+    pub fn fk(&self, q: &[f64]) -> Result<Vector3<f64>, StudyError> {
         Ok(self.chain.fiducial_position(q)?)
     }
 
     /// Orientation of the flange (world from flange): x along the last link.
-    pub fn flange_rotation(&self, q: &[f64]) -> Result<Rotation3<f64>, MockError> {
+    pub fn flange_rotation(&self, q: &[f64]) -> Result<Rotation3<f64>, StudyError> {
         Ok(self
             .chain
             .world_from_flange(q)?
@@ -95,7 +96,7 @@ impl NominalArm {
         target_m: &Vector3<f64>,
         tool_pitch_rad: f64,
         elbow_up: bool,
-    ) -> Result<[f64; 4], MockError> {
+    ) -> Result<[f64; 4], StudyError> {
         if let Some(l) = self.closed_form_lengths_m {
             return Ok(paper_arm_ik(l, target_m, tool_pitch_rad, elbow_up)?);
         }
@@ -113,10 +114,12 @@ impl NominalArm {
             positive: elbow_up,
         }));
         let q = self.chain.solve_ik(target_m, &seed, &opts)?.q;
-        q.try_into().map_err(|q: Vec<f64>| MockError::JointCount {
-            what: "corrected paper arm IK".into(),
-            expected: 4,
-            got: q.len(),
+        q.try_into().map_err(|q: Vec<f64>| {
+            StudyError::Mock(MockError::JointCount {
+                what: "corrected paper arm IK".into(),
+                expected: 4,
+                got: q.len(),
+            })
         })
     }
 }
@@ -130,7 +133,7 @@ pub trait StudyKinematics {
         target_m: &Vector3<f64>,
         tool_pitch_rad: f64,
         elbow_up: bool,
-    ) -> Result<[f64; 4], MockError>;
+    ) -> Result<[f64; 4], StudyError>;
     /// Joint limits (rad).
     fn joint_limits_rad(&self) -> Vec<(f64, f64)>;
 }
@@ -141,7 +144,7 @@ impl StudyKinematics for NominalArm {
         target_m: &Vector3<f64>,
         tool_pitch_rad: f64,
         elbow_up: bool,
-    ) -> Result<[f64; 4], MockError> {
+    ) -> Result<[f64; 4], StudyError> {
         self.ik(target_m, tool_pitch_rad, elbow_up)
     }
     fn joint_limits_rad(&self) -> Vec<(f64, f64)> {
@@ -155,8 +158,8 @@ impl StudyKinematics for PaperArm {
         target_m: &Vector3<f64>,
         tool_pitch_rad: f64,
         elbow_up: bool,
-    ) -> Result<[f64; 4], MockError> {
-        self.ik(target_m, tool_pitch_rad, elbow_up)
+    ) -> Result<[f64; 4], StudyError> {
+        Ok(self.ik(target_m, tool_pitch_rad, elbow_up)?)
     }
     fn joint_limits_rad(&self) -> Vec<(f64, f64)> {
         self.limits_rad()
@@ -192,7 +195,7 @@ impl hips::planner::Kinematics for StudyIk {
     ) -> hips::Result<Vec<f64>> {
         match self.arm.ik(target_m, self.tool_pitch_rad, true) {
             Ok(q) => Ok(q.to_vec()),
-            Err(MockError::Hips(e)) => Err(e),
+            Err(StudyError::Hips(e) | StudyError::Mock(MockError::Hips(e))) => Err(e),
             Err(e) => Err(hips::HipsError::Unreachable {
                 target_m: [target_m[0], target_m[1], target_m[2]],
                 distance_m: f64::NAN,
@@ -220,8 +223,8 @@ impl hips::planner::Kinematics for StudyIk {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::study::paper_arm::{NOMINAL_LENGTHS_M, TRUTH_LENGTHS_M};
     use hips::kinematics::Perturbation;
+    use mock_hw::paper_arm::{NOMINAL_LENGTHS_M, TRUTH_LENGTHS_M};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 

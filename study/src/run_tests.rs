@@ -1,13 +1,13 @@
 use super::*;
-use crate::study::setup::{Variant, REALISTIC_BACKLASH_RAD};
-use crate::SimClock;
+use crate::setup::{Variant, REALISTIC_BACKLASH_RAD};
+use mock_hw::SimClock;
 
 fn run(variant: Variant, grid: Vec<usize>, methods: Vec<Method>) -> StudyReport {
     let setup = StudySetup::new(variant, 3).unwrap();
     let mut arm = SimArm::new(
         setup.truth_arm.clone(),
         setup.arm.clone(),
-        crate::SimClock::new(),
+        mock_hw::SimClock::new(),
     )
     .unwrap();
     let mut oracle = OracleStereo::new(setup.truth_cameras.clone(), setup.sigma_px, 3).unwrap();
@@ -100,7 +100,7 @@ fn online_bundle_estimates_link_corrections_and_places_the_tool() {
     let mut arm = SimArm::new(
         setup.truth_arm.clone(),
         setup.arm.clone(),
-        crate::SimClock::new(),
+        mock_hw::SimClock::new(),
     )
     .unwrap();
     let mut oracle = OracleStereo::new(setup.truth_cameras.clone(), setup.sigma_px, 3).unwrap();

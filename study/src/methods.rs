@@ -3,9 +3,9 @@
 
 use hips::estimate::{FitOptions, LocalCorrection, TransitionWeights, WeightPolicy};
 
-use super::approach::{MethodContext, MethodRun};
-use super::run::{FiducialSensor, StudyArm};
-use crate::error::MockError;
+use crate::approach::{MethodContext, MethodRun};
+use crate::error::StudyError;
+use crate::run::{FiducialSensor, StudyArm};
 
 /// One positioning method. JSON names: `standard`, `static` (what `hips calibrate` + `hips
 /// move --static` do on a rig), `static_paper` (eq. 1), `online` (what `hips move` does on a
@@ -85,7 +85,7 @@ impl Method {
         ctx: &MethodContext<'_>,
         arm: &mut StudyArm,
         sensor: &mut dyn FiducialSensor,
-    ) -> Result<MethodRun, MockError> {
+    ) -> Result<MethodRun, StudyError> {
         let placed = MethodRun {
             missed: 0,
             residuals: None,
@@ -97,7 +97,7 @@ impl Method {
             }
             Method::Static => {
                 let Some(b) = ctx.bundle else {
-                    return Err(MockError::Config(
+                    return Err(StudyError::Config(
                         "static without a preplan bundle fit".into(),
                     ));
                 };
