@@ -23,7 +23,6 @@ use crate::stats::ErrorStats;
 use crate::targets::paper_target_grid;
 use hips::planner::take_up_waypoint;
 use hips::preplan::{generate_preplan, PreplanOptions};
-use hips::visibility::VisibilityPolicy;
 use mock_hw::oracle::{inside_image, OracleStereo};
 use mock_hw::paper_arm::PaperArm;
 use mock_hw::render::RayModel;
@@ -201,6 +200,22 @@ fn project_pair(models: &[CameraModel; 2], p: &Vector3<f64>, margin_px: f64) -> 
     .then_some([l, r])
 }
 
+/// Whether the plate's printed face (−x of the flange of the nominal chain at `q`) is within
+/// `max_angle_rad` of the direction to both nominal cameras.
+fn plate_faces_cameras(setup: &StudySetup, q: &[f64], max_angle_rad: f64) -> bool {
+    let (Ok(rot), Ok(p)) = (
+        setup.nominal_arm.flange_rotation(q),
+        setup.nominal_arm.fk(q),
+    ) else {
+        return false;
+    };
+    let face = -(rot * Vector3::x());
+    setup
+        .nominal_cameras
+        .iter()
+        .all(|c| face.dot(&(c.c - p).normalize()) >= max_angle_rad.cos())
+}
+
 /// Maps the preplan generator's coordinates to joint angles (rad).
 type ToJoints = Box<dyn Fn(&[f64]) -> Vec<f64>>;
 
@@ -246,18 +261,6 @@ pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f6
         joint_weight: 0.5,
     };
     let size = setup.nominal_cameras[0].image_size();
-    // The one preplan visibility policy (`hips::visibility`, what `hips calibrate` uses): the
-    // fiducial's centre 20 px inside both images and, for a flat fiducial, its plate whole in
-    // both (a quarter of the side beyond the tag, to the plate's corners) and its printed face
-    // (flange −x) within `max_view_angle_rad` of both cameras.
-    let policy = VisibilityPolicy {
-        image_margin_px: 20.0,
-        fiducial_radius_m: setup
-            .plate_size_m
-            .map_or(0.0, |s| 0.5 * s * 1.25 * std::f64::consts::SQRT_2),
-        facing: setup.max_view_angle_rad.map(|a| (-Vector3::x(), a)),
-        workspace_m: None,
-    };
     let within = |q: &[f64]| {
         q.iter()
             .zip(&limits)
@@ -268,7 +271,22 @@ pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f6
         if !within(&q) {
             return None;
         }
-        policy.check(setup.nominal_arm.chain(), &setup.nominal_cameras, &q)
+        if let Some(max) = setup.max_view_angle_rad {
+            if !plate_faces_cameras(setup, &q, max) {
+                return None;
+            }
+        }
+        let p = setup.nominal_arm.fk(&q).ok()?;
+        if let Some(size) = setup.plate_size_m {
+            // The whole plate (its corners, a quarter of the side beyond the tag) in view.
+            let rot = setup.nominal_arm.flange_rotation(&q).ok()?;
+            let half = 0.5 * size * 1.25;
+            for (a, b) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                let corner = p + rot * Vector3::new(0.0, a * half, b * half);
+                project_pair(&setup.nominal_cameras, &corner, 10.0)?;
+            }
+        }
+        project_pair(&setup.nominal_cameras, &p, 20.0)
     })?;
     Ok(poses.into_iter().map(|p| to_joints(&p.q_rad)).collect())
 }
