@@ -16,7 +16,7 @@
 //! with the cameras' parameters: chosen in the order given by a rank test on the
 //! column-scaled Jacobian at the start ([`KinematicSelection::Auto`]), or given explicitly.
 
-use nalgebra::{DMatrix, DVector, Matrix2x3, Vector2};
+use nalgebra::{DMatrix, DVector, Matrix2x3, Vector2, Vector3};
 
 use crate::camera::{CameraModel, ModelParams, ParamSpec};
 use crate::error::{HipsError, Result};
@@ -169,8 +169,6 @@ impl BundleProblem<'_> {
         let mut r = DVector::zeros(m);
         let mut j = DMatrix::zeros(if want_jacobian { m } else { 0 }, n);
         let chain = self.chain.with_perturbation(&self.perturbation(&self.x)?)?;
-        let off = [0, self.n_cam[0]];
-        let koff = self.n_cam[0] + self.n_cam[1];
         let mut row = 0;
         for o in self.obs {
             let (p, jk) = if want_jacobian {
@@ -179,18 +177,9 @@ impl BundleProblem<'_> {
             } else {
                 (chain.fiducial_position(&o.joints)?, None)
             };
-            for (cam, col) in off.iter().enumerate() {
+            for cam in 0..2 {
                 let Some(q) = o.pixels[cam] else { continue };
-                let projected = match &jk {
-                    Some(jk) => self.cams[cam]
-                        .project_with_jacobians_into(&p, 1.0, &mut j, row, *col)
-                        .map(|(pred, jp)| {
-                            self.write_kinematic_columns(&mut j, row, koff, &jp, jk);
-                            pred
-                        }),
-                    None => self.models[cam].project(&p),
-                };
-                write_residual(&mut r, row, projected.ok(), &q);
+                self.point_rows(cam, &p, jk.as_ref(), &q, row, &mut r, &mut j);
                 row += 2;
             }
         }
@@ -210,8 +199,6 @@ impl BundleProblem<'_> {
         let Some(flange) = chain.fiducial_corners() else {
             return Ok(());
         };
-        let off = [0, self.n_cam[0]];
-        let koff = self.n_cam[0] + self.n_cam[1];
         for (o, matched) in self.obs.iter().zip(&self.corners) {
             if matched.iter().all(Option::is_none) {
                 continue;
@@ -224,25 +211,44 @@ impl BundleProblem<'_> {
                 } else {
                     (pose.point(&flange[c]), None)
                 };
-                for cam in 0..2 {
-                    let (Some(order), Some(detected)) = (matched[cam], &o.corners[cam]) else {
+                for (cam, (order, detected)) in matched.iter().zip(&o.corners).enumerate() {
+                    let (Some(order), Some(detected)) = (order, detected) else {
                         continue;
                     };
-                    let projected = match &jk {
-                        Some(jk) => self.cams[cam]
-                            .project_with_jacobians_into(&p, 1.0, j, row, off[cam])
-                            .map(|(pred, jp)| {
-                                self.write_kinematic_columns(j, row, koff, &jp, jk);
-                                pred
-                            }),
-                        None => self.models[cam].project(&p),
-                    };
-                    write_residual(r, row, projected.ok(), &detected[order[c]]);
+                    self.point_rows(cam, &p, jk.as_ref(), &detected[order[c]], row, r, j);
                     row += 2;
                 }
             }
         }
         Ok(())
+    }
+
+    /// The residual of world point `p` (m) observed at `observed` (px) in camera `cam` into rows
+    /// `row`, `row + 1`; with `jk` (∂P/∂δ, 3 × parameters) also its Jacobian: the camera block
+    /// in place and the kinematic columns through ∂q/∂P.
+    #[allow(clippy::too_many_arguments)]
+    fn point_rows(
+        &self,
+        cam: usize,
+        p: &Vector3<f64>,
+        jk: Option<&nalgebra::Matrix3xX<f64>>,
+        observed: &Vector2<f64>,
+        row: usize,
+        r: &mut DVector<f64>,
+        j: &mut DMatrix<f64>,
+    ) {
+        let col = if cam == 0 { 0 } else { self.n_cam[0] };
+        let koff = self.n_cam[0] + self.n_cam[1];
+        let projected = match jk {
+            Some(jk) => self.cams[cam]
+                .project_with_jacobians_into(p, 1.0, j, row, col)
+                .map(|(pred, jp)| {
+                    self.write_kinematic_columns(j, row, koff, &jp, jk);
+                    pred
+                }),
+            None => self.models[cam].project(p),
+        };
+        write_residual(r, row, projected.ok(), observed);
     }
 
     /// ∂q/∂δ = ∂q/∂P · ∂P/∂δ of the estimated corrections into rows `row`, `row + 1`.
