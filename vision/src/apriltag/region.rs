@@ -63,10 +63,7 @@ impl Region {
         let Some(c) = d.corners else {
             return false;
         };
-        let side = (0..4)
-            .map(|k| (c[k] - c[(k + 1) % 4]).norm())
-            .fold(0.0, f64::max);
-        let m = (0.5 * side).max(8.0);
+        let m = (0.5 * longest_side_px(d)).max(8.0);
         let (w, h) = image.dimensions();
         let (x0, y0) = (f64::from(self.x0), f64::from(self.y0));
         let (x1, y1) = (x0 + f64::from(self.width), y0 + f64::from(self.height));
@@ -77,6 +74,15 @@ impl Region {
                 && (self.y0 + self.height >= h || y1 - p.y >= m)
         })
     }
+}
+
+/// The longest side of a tag's quad (px), 0 without corners.
+pub(crate) fn longest_side_px(d: &Detection) -> f64 {
+    d.corners.map_or(0.0, |c| {
+        (0..4)
+            .map(|k| (c[k] - c[(k + 1) % 4]).norm())
+            .fold(0.0, f64::max)
+    })
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@ use nalgebra::Vector2;
 use tracing::debug;
 
 use super::family::{RawFamily, TagFamily};
-use super::region::Region;
+use super::region::{longest_side_px, Region};
 use crate::VisionError;
 
 /// Offset of the C library's pixel coordinates relative to the project's: the library puts
@@ -453,15 +453,6 @@ impl FiducialTracker for AprilTagTracker {
         }
         Ok(found)
     }
-}
-
-/// The longest side of a tag's quad (px), 0 without corners.
-fn longest_side_px(d: &Detection) -> f64 {
-    d.corners.map_or(0.0, |c| {
-        (0..4)
-            .map(|k| (c[k] - c[(k + 1) % 4]).norm())
-            .fold(0.0, f64::max)
-    })
 }
 
 impl AprilTagTracker {
