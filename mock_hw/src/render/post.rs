@@ -48,30 +48,47 @@ pub fn blur(values: &[f64], w: usize, h: usize, sigma_px: f64) -> Vec<f64> {
         return values.to_vec();
     }
     let k = gaussian_kernel(sigma_px);
+    let mut out = vec![0.0; w * h];
+    blur_block(values, w, h, &k, (0, w - 1), (0, h - 1), &mut out);
+    out
+}
+
+/// The blurred pixels of columns `xs` and rows `ys` (inclusive, inside the image) of `values`
+/// into `out`, by kernel `k`: the horizontal pass over the rows the vertical one reads, then
+/// the vertical pass, the same sums in the same order wherever the block lies.
+fn blur_block(
+    values: &[f64],
+    w: usize,
+    h: usize,
+    k: &[f64],
+    (x0, x1): (usize, usize),
+    (y0, y1): (usize, usize),
+    out: &mut [f64],
+) {
     let r = (k.len() / 2) as i64;
-    let mut tmp = vec![0.0; w * h];
-    for y in 0..h {
-        for x in 0..w {
+    let (t0, t1) = (y0.saturating_sub(r as usize), (y1 + r as usize).min(h - 1));
+    let cols = x1 - x0 + 1;
+    let mut tmp = vec![0.0; cols * (t1 - t0 + 1)];
+    for y in t0..=t1 {
+        for x in x0..=x1 {
             let mut s = 0.0;
             for (i, kv) in k.iter().enumerate() {
                 let xx = (x as i64 + i as i64 - r).clamp(0, w as i64 - 1) as usize;
                 s += kv * values[y * w + xx];
             }
-            tmp[y * w + x] = s;
+            tmp[(y - t0) * cols + (x - x0)] = s;
         }
     }
-    let mut out = vec![0.0; w * h];
-    for y in 0..h {
-        for x in 0..w {
+    for y in y0..=y1 {
+        for x in x0..=x1 {
             let mut s = 0.0;
             for (i, kv) in k.iter().enumerate() {
                 let yy = (y as i64 + i as i64 - r).clamp(0, h as i64 - 1) as usize;
-                s += kv * tmp[yy * w + x];
+                s += kv * tmp[(yy - t0) * cols + (x - x0)];
             }
             out[y * w + x] = s;
         }
     }
-    out
 }
 
 /// [`blur`] of `values` where they differ from an image whose blur is `base_blurred` only
@@ -95,44 +112,18 @@ pub fn blur_changed(
     let k = gaussian_kernel(sigma_px);
     let r = k.len() / 2;
     let mut out = base_blurred.to_vec();
-    let horizontal = |x: usize, y: usize| {
-        let mut s = 0.0;
-        for (i, kv) in k.iter().enumerate() {
-            let xx = (x as i64 + i as i64 - r as i64).clamp(0, w as i64 - 1) as usize;
-            s += kv * values[y * w + xx];
-        }
-        s
-    };
     for roi in changed {
-        // Output pixels the region reaches, and the rows of the first pass they read.
-        let (x0, x1) = (
+        // Output pixels the region reaches (the block reads the rows it needs).
+        let xs = (
             (roi.x0 as usize).saturating_sub(r),
             (roi.x1 as usize + r).min(w - 1),
         );
-        let (y0, y1) = (
+        let ys = (
             (roi.y0 as usize).saturating_sub(r),
             (roi.y1 as usize + r).min(h - 1),
         );
-        if x0 > x1 || y0 > y1 {
-            continue;
-        }
-        let (t0, t1) = (y0.saturating_sub(r), (y1 + r).min(h - 1));
-        let cols = x1 - x0 + 1;
-        let mut tmp = vec![0.0; cols * (t1 - t0 + 1)];
-        for y in t0..=t1 {
-            for x in x0..=x1 {
-                tmp[(y - t0) * cols + (x - x0)] = horizontal(x, y);
-            }
-        }
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let mut s = 0.0;
-                for (i, kv) in k.iter().enumerate() {
-                    let yy = (y as i64 + i as i64 - r as i64).clamp(0, h as i64 - 1) as usize;
-                    s += kv * tmp[(yy - t0) * cols + (x - x0)];
-                }
-                out[y * w + x] = s;
-            }
+        if xs.0 <= xs.1 && ys.0 <= ys.1 {
+            blur_block(values, w, h, &k, xs, ys, &mut out);
         }
     }
     out
