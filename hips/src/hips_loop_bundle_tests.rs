@@ -21,9 +21,6 @@ use crate::kinematics::{Chain, IkOptions, PAPER_ARM_TRUTH_LENGTHS_M};
 use crate::planner::Kinematics;
 use crate::target::Target;
 use crate::testutil::{inside, left_truth, right_truth};
-use rand::Rng;
-use rand_chacha::rand_core::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 
 #[derive(Debug, thiserror::Error)]
 #[error("mock hardware: {0}")]
@@ -42,26 +39,7 @@ fn nominal() -> ChainKinematics {
 
 /// Paper-arm poses whose true fiducial both true cameras see.
 fn visible_poses(n: usize, seed: u64) -> Vec<Vec<f64>> {
-    let truth = truth_chain();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let cams = [left_truth(), right_truth()];
-    let mut out = Vec::new();
-    while out.len() < n {
-        let q = vec![
-            rng.gen_range(-0.5..0.5),
-            rng.gen_range(-0.3..0.8),
-            rng.gen_range(-1.2..1.2),
-            rng.gen_range(-1.0..1.0),
-        ];
-        let p = truth.fiducial_position(&q).unwrap();
-        if cams
-            .iter()
-            .all(|m| m.project(&p).map(|x| inside(&x)).unwrap_or(false))
-        {
-            out.push(q);
-        }
-    }
-    out
+    crate::testutil::visible_poses(&truth_chain(), n, seed)
 }
 
 fn observe(poses: &[Vec<f64>]) -> Vec<Observation> {

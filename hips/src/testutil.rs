@@ -8,6 +8,7 @@ use rand_distr::{Distribution, Normal};
 
 use crate::camera::CameraModel;
 use crate::estimate::Sample;
+use crate::kinematics::Chain;
 
 /// The paper's Table 1 truth left camera (C in m), 640×480.
 pub fn left_truth() -> CameraModel {
@@ -100,4 +101,31 @@ pub fn max_pixel_difference(a: &CameraModel, b: &CameraModel, points: &[Vector3<
         .iter()
         .map(|p| (a.project(p).unwrap() - b.project(p).unwrap()).norm())
         .fold(0.0, f64::max)
+}
+
+/// Seeded random paper-arm poses (rad) whose fiducial on `truth` both truth cameras see.
+pub fn visible_poses(truth: &Chain, n: usize, seed: u64) -> Vec<Vec<f64>> {
+    visible_poses_from(&mut ChaCha8Rng::seed_from_u64(seed), truth, n)
+}
+
+/// [`visible_poses`] drawn from `rng` (which goes on from there).
+pub fn visible_poses_from<R: Rng>(rng: &mut R, truth: &Chain, n: usize) -> Vec<Vec<f64>> {
+    let cams = [left_truth(), right_truth()];
+    let mut out = Vec::new();
+    while out.len() < n {
+        let q = vec![
+            rng.gen_range(-0.5..0.5),
+            rng.gen_range(-0.3..0.8),
+            rng.gen_range(-1.2..1.2),
+            rng.gen_range(-1.0..1.0),
+        ];
+        let p = truth.fiducial_position(&q).unwrap();
+        if cams
+            .iter()
+            .all(|m| m.project(&p).map(|x| inside(&x)).unwrap_or(false))
+        {
+            out.push(q);
+        }
+    }
+    out
 }

@@ -268,8 +268,7 @@ mod placement {
     use crate::estimate::{bundle_fit, BundleOptions, Observation};
     use crate::kinematics::{Chain, PAPER_ARM_TRUTH_LENGTHS_M};
     use crate::target::triangulate_pixel;
-    use crate::testutil::{inside, left_truth, right_truth};
-    use rand::Rng;
+    use crate::testutil::{left_truth, right_truth};
     use rand_chacha::rand_core::SeedableRng;
     use rand_chacha::ChaCha8Rng;
     use rand_distr::{Distribution, Normal};
@@ -283,22 +282,7 @@ mod placement {
         let truth = Chain::paper_arm_with_lengths(PAPER_ARM_TRUTH_LENGTHS_M).unwrap();
         let cams = [left_truth(), right_truth()];
         let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let mut poses = Vec::new();
-        while poses.len() < 40 {
-            let q = vec![
-                rng.gen_range(-0.5..0.5),
-                rng.gen_range(-0.3..0.8),
-                rng.gen_range(-1.2..1.2),
-                rng.gen_range(-1.0..1.0),
-            ];
-            let p = truth.fiducial_position(&q).unwrap();
-            if cams
-                .iter()
-                .all(|m| m.project(&p).map(|x| inside(&x)).unwrap_or(false))
-            {
-                poses.push(q);
-            }
-        }
+        let poses = crate::testutil::visible_poses_from(&mut rng, &truth, 40);
         let q0 = poses[7].clone();
         let p0 = truth.fiducial_position(&q0).unwrap();
         let cue = [cams[0].project(&p0).unwrap(), cams[1].project(&p0).unwrap()];

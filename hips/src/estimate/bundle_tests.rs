@@ -2,33 +2,10 @@
 use super::*;
 use crate::estimate::{static_fit, FitOptions, Sample};
 use crate::kinematics::PAPER_ARM_TRUTH_LENGTHS_M;
-use crate::testutil::{inside, left_truth, right_truth};
+use crate::testutil::{left_truth, right_truth, visible_poses};
 use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-
-/// Random paper-arm poses whose true fiducial both true cameras see.
-fn visible_poses(truth: &Chain, n: usize, seed: u64) -> Vec<Vec<f64>> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let cams = [left_truth(), right_truth()];
-    let mut out = Vec::new();
-    while out.len() < n {
-        let q = vec![
-            rng.gen_range(-0.5..0.5),
-            rng.gen_range(-0.3..0.8),
-            rng.gen_range(-1.2..1.2),
-            rng.gen_range(-1.0..1.0),
-        ];
-        let p = truth.fiducial_position(&q).unwrap();
-        if cams
-            .iter()
-            .all(|m| m.project(&p).map(|x| inside(&x)).unwrap_or(false))
-        {
-            out.push(q);
-        }
-    }
-    out
-}
 
 fn observe(truth: &Chain, poses: &[Vec<f64>]) -> Vec<Observation> {
     let cams = [left_truth(), right_truth()];
