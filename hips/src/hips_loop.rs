@@ -161,6 +161,18 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         self.corrected = self.calibrated.1.clone();
     }
 
+    /// Take `models` and `corrected` kinematics (`None`: the nominal ones) as the calibration
+    /// and start from it now, as after a fit: e.g. the study placing one target with the
+    /// nominal models, the Static models and the bundle's in turn, from one preplan. The fits
+    /// and the bundle of the preplan stay (the estimators start from them).
+    pub fn set_calibration(&mut self, models: [CameraModel; 2], corrected: Option<K>)
+    where
+        K: Clone,
+    {
+        self.calibrated = (Some(models), corrected);
+        self.restore_calibration();
+    }
+
     /// The kinematics moves and samples use: the corrected ones when set (by
     /// [`HipsLoop::bundle_fit`] or [`HipsLoop::with_corrected_kinematics`]), else the nominal.
     pub fn active_kinematics(&self) -> &K {
@@ -491,12 +503,15 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
                         what: "bundle estimator".into(),
                         reason: "no bundle fit of the preplan".into(),
                     })?;
-                Ok(Box::new(BundleEstimator::from_fit(
-                    self.kinematics.clone(),
-                    self.preplan.clone(),
-                    fit,
-                    options,
-                )?))
+                Ok(Box::new(
+                    BundleEstimator::from_fit(
+                        self.kinematics.clone(),
+                        self.preplan.clone(),
+                        fit,
+                        options,
+                    )?
+                    .with_local_correction(self.settings.local_correction),
+                ))
             }
         }
     }

@@ -6,7 +6,7 @@ use std::time::Duration;
 use nalgebra::{Vector2, Vector3};
 
 use crate::camera::CameraModel;
-use crate::estimate::{Corrections, EstimatorKind, FitOptions, WeightPolicy};
+use crate::estimate::{Corrections, EstimatorKind, FitOptions, LocalCorrection, WeightPolicy};
 use crate::hardware::Detection;
 use crate::planner::PlannerSettings;
 
@@ -64,6 +64,9 @@ pub struct LoopSettings {
     /// The kinematic corrections [`HipsLoop::bundle_fit`] and the bundle estimator may
     /// estimate (those the data cannot carry are dropped by the rank test).
     pub corrections: Corrections,
+    /// Whether the bundle estimator shifts its models by the local bias of the transition
+    /// samples ([`LocalCorrection::Shrunk`], the default) or keeps the global fit.
+    pub local_correction: LocalCorrection,
 }
 
 impl Default for LoopSettings {
@@ -77,6 +80,7 @@ impl Default for LoopSettings {
             tag_centre: TagCentre::default(),
             estimator: EstimatorKind::default(),
             corrections: Corrections::default(),
+            local_correction: LocalCorrection::default(),
         }
     }
 }

@@ -23,6 +23,41 @@ pub struct VisibilityPolicy {
     pub facing: Option<(Vector3<f64>, f64)>,
     /// Workspace box (min, max corners, world m) the tool point must be inside.
     pub workspace_m: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// The fiducial's outline (e.g. a plate's corners): points in the flange frame (m) that
+    /// must each project inside both images with its margin; `None`: no outline.
+    pub outline: Option<Outline>,
+}
+
+/// Points of a flat fiducial's outline that must all be seen.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outline {
+    /// The points, in the flange frame (m).
+    pub points_flange_m: Vec<Vector3<f64>>,
+    /// How far inside both image borders each must project (px).
+    pub margin_px: f64,
+}
+
+impl Outline {
+    /// The corners of a square plate of side `side_m` (m) centred on `centre_flange_m`, in the
+    /// flange plane spanned by the unit axes `s` and `t` (flange frame), `margin_px` inside
+    /// the images.
+    pub fn square(
+        centre_flange_m: Vector3<f64>,
+        s: Vector3<f64>,
+        t: Vector3<f64>,
+        side_m: f64,
+        margin_px: f64,
+    ) -> Self {
+        let half = 0.5 * side_m;
+        let points_flange_m = [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)]
+            .iter()
+            .map(|(a, b)| centre_flange_m + s * (a * half) + t * (b * half))
+            .collect();
+        Self {
+            points_flange_m,
+            margin_px,
+        }
+    }
 }
 
 impl Default for VisibilityPolicy {
@@ -33,6 +68,7 @@ impl Default for VisibilityPolicy {
             fiducial_radius_m: 0.0,
             facing: None,
             workspace_m: None,
+            outline: None,
         }
     }
 }
@@ -72,6 +108,18 @@ impl VisibilityPolicy {
             }
         }
         let size = |c: &CameraModel| c.image_size.map(|[w, h]| (w, h)).unwrap_or((0, 0));
+        if let Some(outline) = &self.outline {
+            let flange = chain.world_from_flange(q).ok()?;
+            for point in &outline.points_flange_m {
+                let e = flange.transform_point(&(*point).into()).coords;
+                for c in cameras {
+                    let px = c.project(&e).ok()?;
+                    if !inside_image(&px, size(c), outline.margin_px) {
+                        return None;
+                    }
+                }
+            }
+        }
         if self.fiducial_radius_m > 0.0 {
             for axis in 0..3 {
                 for sign in [-1.0, 1.0] {
@@ -128,7 +176,29 @@ mod tests {
                 workspace_m: Some((Vector3::repeat(-1.0), Vector3::new(1.0, 1.0, p.z - 0.01))),
                 ..base.clone()
             },
+            VisibilityPolicy {
+                outline: Some(Outline::square(
+                    Vector3::zeros(),
+                    Vector3::y(),
+                    Vector3::z(),
+                    3.0,
+                    0.0,
+                )),
+                ..base.clone()
+            },
         ];
+        // A small plate's outline is seen where its centre is.
+        let small = VisibilityPolicy {
+            outline: Some(Outline::square(
+                Vector3::zeros(),
+                Vector3::y(),
+                Vector3::z(),
+                0.02,
+                10.0,
+            )),
+            ..base.clone()
+        };
+        assert!(small.check(&chain, &cams, &q).is_some());
         for (i, v) in refuse.iter().enumerate() {
             assert!(v.check(&chain, &cams, &q).is_none(), "rule {i}");
         }

@@ -86,6 +86,9 @@ pub enum MockError {
     /// A measurement device (e.g. the fiducial detector behind a simulated sensor) failed.
     #[error("sensor failed: {0}")]
     Sensor(String),
+    /// The oracle tracker was asked for more images than the oracle cameras captured.
+    #[error("oracle tracker: no oracle measurement pending (capture a pair first)")]
+    OracleEmpty,
     /// A simulator configuration that cannot be used.
     #[error("invalid simulator configuration: {0}")]
     Config(String),

@@ -10,8 +10,9 @@
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 use crate::error::MockError;
-use crate::render::{Fiducial, FiducialPattern};
+use crate::render::{Background, Fiducial, FiducialPattern, Scene, TagPattern};
 use crate::sim_arm::TruthKinematics;
+use crate::sim_camera::SceneFn;
 use crate::unmodelled::Unmodelled;
 
 /// Nominal link lengths (m).
@@ -120,6 +121,30 @@ impl PaperArm {
             size_m,
             pattern,
         })
+    }
+
+    /// The scene the rendering cameras draw of this arm: tag36h11 `id` of side `size_m` (m)
+    /// on the flange ([`PaperArm::flange_fiducial`], centred on the flange origin) over
+    /// `background` (e.g. a floor), a sky of 0.7, no target board.
+    pub fn tag_scene(
+        &self,
+        id: u32,
+        size_m: f64,
+        background: Option<Background>,
+    ) -> Result<SceneFn, MockError> {
+        let tag = TagPattern::tag36h11(id)?;
+        let arm = self.clone();
+        Ok(Box::new(move |q: &[f64]| Scene {
+            fiducial: arm.flange_fiducial(
+                q,
+                Vector3::zeros(),
+                size_m,
+                FiducialPattern::Tag(tag.clone()),
+            ),
+            board: None,
+            background: background.clone(),
+            sky: 0.7,
+        }))
     }
 
     /// Closed-form IK: joints putting the tool point on `target_m` with tool pitch

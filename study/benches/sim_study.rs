@@ -2,11 +2,10 @@
 //! rendering one 640 × 480 frame of the realistic scene.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use hips_study::{run_study, RunOptions, StudySetup, Variant};
+use hips_study::{oracle_loop, run_study, RunOptions, StudySetup, Variant};
 use mock_hw::render::{
     Background, Fiducial, FiducialPattern, RenderSettings, Renderer, Scene, TagPattern,
 };
-use mock_hw::{OracleStereo, SimArm, SimClock};
 use nalgebra::Vector3;
 
 fn study(c: &mut Criterion) {
@@ -15,11 +14,8 @@ fn study(c: &mut Criterion) {
     group.bench_function("paper_variant_one_seed", |b| {
         b.iter(|| {
             let setup = StudySetup::new(Variant::Paper, 1).unwrap();
-            let mut arm =
-                SimArm::new(setup.truth_arm.clone(), setup.arm.clone(), SimClock::new()).unwrap();
-            let mut oracle =
-                OracleStereo::new(setup.truth_cameras.clone(), setup.sigma_px, 1).unwrap();
-            run_study(&setup, 1, &mut arm, &mut oracle, &RunOptions::default()).unwrap()
+            let mut l = oracle_loop(&setup, 1).unwrap();
+            run_study(&setup, 1, &mut l, &RunOptions::default()).unwrap()
         })
     });
     group.finish();

@@ -1,11 +1,21 @@
 //! The methods compared by the study: the paper's three, what a rig runs, and improvements
 //! under their own names, all on the same data budget (40 preplan + 20 transition samples).
+//! Each is a configuration of the HIPS loop a rig runs: a calibration (the nominal models, the
+//! Static fit's, or the bundle's with its corrected chain), then `hips move --static`'s
+//! placement ([`plan_target_move`] + [`execute_target_move`]) or `hips move`'s On-Line approach
+//! ([`hips::hips_loop::HipsLoop::approach`]) with an estimator and weights.
 
-use hips::estimate::{FitOptions, LocalCorrection, TransitionWeights, WeightPolicy};
+use hips::camera::CameraModel;
+use hips::chain_kinematics::ChainKinematics;
+use hips::estimate::{EstimatorKind, LocalCorrection, TransitionWeights, WeightPolicy};
+use hips::hardware::FiducialTracker;
+use hips::hips_loop::ApproachReport;
+use hips::target::Target;
+use hips::target_move::{execute_target_move, plan_target_move, MoveMode};
 
-use crate::approach::{MethodContext, MethodRun};
 use crate::error::StudyError;
-use crate::run::{FiducialSensor, StudyArm};
+use crate::preplan::StereoPx;
+use crate::rig::{StudyCameras, StudyLoop};
 
 /// One positioning method. JSON names: `standard`, `static` (what `hips calibrate` + `hips
 /// move --static` do on a rig), `static_paper` (eq. 1), `online` (what `hips move` does on a
@@ -79,47 +89,110 @@ impl Method {
         }
     }
 
-    /// Run the method on one target; the arm ends where the method put the tool.
-    pub fn run(
+    /// Run the method on the target whose cue pixels are `cue_px` (the noise-free truth
+    /// projection), from `calibrations`; the arm ends where the method put the tool.
+    pub fn run<C: StudyCameras, T: FiducialTracker>(
         &self,
-        ctx: &MethodContext<'_>,
-        arm: &mut StudyArm,
-        sensor: &mut dyn FiducialSensor,
+        l: &mut StudyLoop<C, T>,
+        calibrations: &Calibrations,
+        cue_px: &StereoPx,
     ) -> Result<MethodRun, StudyError> {
-        let placed = MethodRun {
-            missed: 0,
-            residuals: None,
+        let target = Target::Image(*cue_px);
+        let static_models = || (calibrations.static_models.clone(), None);
+        let bundle = || {
+            calibrations
+                .bundle
+                .clone()
+                .ok_or_else(|| StudyError::Config(format!("{}: no bundle fit", self.name())))
         };
-        match self {
-            Method::Standard => {
-                ctx.place(&ctx.setup.nominal_cameras, arm)?;
-                Ok(placed)
+        let (models, corrected) = match self {
+            Method::Standard => (calibrations.nominal.clone(), None),
+            Method::StaticPaper | Method::OnlinePaper | Method::OnlineWeighted { .. } => {
+                static_models()
             }
-            Method::Static => {
-                let Some(b) = ctx.bundle else {
-                    return Err(StudyError::Config(
-                        "static without a preplan bundle fit".into(),
-                    ));
-                };
-                ctx.place_with(&b.models, &b.arm, arm)?;
-                Ok(placed)
+            Method::Static | Method::Online | Method::OnlineGlobal => {
+                let (m, k) = bundle()?;
+                (m, Some(k))
             }
-            Method::StaticPaper => {
-                ctx.place(ctx.static_models, arm)?;
-                Ok(placed)
+        };
+        l.set_calibration(models, corrected);
+        let (estimator, policy, local) = match self {
+            Method::Standard | Method::StaticPaper | Method::Static => {
+                let plan = plan_target_move(l, &target, MoveMode::Static)?;
+                // The cue is the truth projection: no pixel noise on the target itself.
+                execute_target_move(l, &target, plan, 0.0)?;
+                return Ok(MethodRun::default());
             }
-            Method::OnlinePaper => {
-                ctx.online(arm, sensor, WeightPolicy::paper(), &FitOptions::default())
-            }
-            Method::OnlineWeighted { transition } => {
-                let policy = WeightPolicy {
+            Method::OnlinePaper => (EstimatorKind::Camera, WeightPolicy::paper(), None),
+            Method::OnlineWeighted { transition } => (
+                EstimatorKind::Camera,
+                WeightPolicy {
                     preplan: 1.0,
                     transition: *transition,
-                };
-                ctx.online(arm, sensor, policy, &FitOptions::default())
+                },
+                None,
+            ),
+            Method::Online => (
+                EstimatorKind::Bundle,
+                l.settings.policy,
+                Some(LocalCorrection::Shrunk),
+            ),
+            Method::OnlineGlobal => (
+                EstimatorKind::Bundle,
+                l.settings.policy,
+                Some(LocalCorrection::Off),
+            ),
+        };
+        let saved = l.settings.clone();
+        l.settings.estimator = estimator;
+        l.settings.policy = policy;
+        if let Some(local) = local {
+            l.settings.local_correction = local;
+        }
+        let report = l.approach(&target);
+        l.settings = saved;
+        Ok(MethodRun::of(&report?))
+    }
+}
+
+/// The calibrations the methods start from, all from one preplan.
+#[derive(Debug, Clone)]
+pub struct Calibrations {
+    /// The nominal models (left, right): the flight standard's.
+    pub nominal: [CameraModel; 2],
+    /// The Static fit's (eq. 1) models, with the nominal chain.
+    pub static_models: [CameraModel; 2],
+    /// The bundle fit's models and corrected chain (what `hips calibrate` writes), when a
+    /// method needs it.
+    pub bundle: Option<([CameraModel; 2], ChainKinematics)>,
+}
+
+/// What a method run returns besides the final arm position.
+#[derive(Debug, Clone, Default)]
+pub struct MethodRun {
+    /// Approach samples the sensor missed in either image.
+    pub missed: usize,
+    /// Per approach sample seen, its residual with the refitted models (px), per camera; for
+    /// methods with an approach.
+    pub residuals: Option<[Vec<f64>; 2]>,
+}
+
+impl MethodRun {
+    /// The misses and residuals of an approach.
+    fn of(report: &ApproachReport) -> Self {
+        let mut residuals = [Vec::new(), Vec::new()];
+        let mut missed = 0;
+        for s in &report.steps {
+            if !(s.sampled[0] && s.sampled[1]) {
+                missed += 1;
             }
-            Method::Online => ctx.online_bundle(arm, sensor, LocalCorrection::Shrunk),
-            Method::OnlineGlobal => ctx.online_bundle(arm, sensor, LocalCorrection::Off),
+            for (into, r) in residuals.iter_mut().zip(s.newest_residual_px) {
+                into.extend(r);
+            }
+        }
+        Self {
+            missed,
+            residuals: Some(residuals),
         }
     }
 }

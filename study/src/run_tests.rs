@@ -1,23 +1,22 @@
 use super::*;
+use crate::rig::{loop_settings, oracle_loop, StudyArm};
 use crate::setup::{Variant, REALISTIC_BACKLASH_RAD};
-use mock_hw::SimClock;
+use hips::hardware::Arm;
+use hips::hips_loop::TagCentre;
+use mock_hw::{SimArm, SimClock};
+use nalgebra::Vector3;
+use std::time::Duration;
 
 fn run(variant: Variant, grid: Vec<usize>, methods: Vec<Method>) -> StudyReport {
     let setup = StudySetup::new(variant, 3).unwrap();
-    let mut arm = SimArm::new(
-        setup.truth_arm.clone(),
-        setup.arm.clone(),
-        mock_hw::SimClock::new(),
-    )
-    .unwrap();
-    let mut oracle = OracleStereo::new(setup.truth_cameras.clone(), setup.sigma_px, 3).unwrap();
+    let mut l = oracle_loop(&setup, 3).unwrap();
     let options = RunOptions {
         methods,
         grid_subset: Some(grid),
         trace_grid_index: None,
         preplan_candidates: 4000,
     };
-    run_study(&setup, 3, &mut arm, &mut oracle, &options).unwrap()
+    run_study(&setup, 3, &mut l, &options).unwrap()
 }
 
 #[test]
@@ -56,14 +55,13 @@ fn on_an_arm_with_unmodelled_errors_the_local_correction_beats_the_global_bundle
     // Seed 3 of `hips sim-study --variant unmodelled` (the full preplan), four targets where
     // the global bundle's compromise leaves 1–2.5 mm; both methods meet the same noise draws.
     let setup = StudySetup::new(Variant::Unmodelled, 3).unwrap();
-    let mut arm = SimArm::new(setup.truth_arm.clone(), setup.arm.clone(), SimClock::new()).unwrap();
-    let mut oracle = OracleStereo::new(setup.truth_cameras.clone(), setup.sigma_px, 3).unwrap();
+    let mut l = oracle_loop(&setup, 3).unwrap();
     let options = RunOptions {
         methods: vec![Method::Online, Method::OnlineGlobal],
         grid_subset: Some(vec![12, 23, 40, 44]),
         ..RunOptions::default()
     };
-    let r = run_study(&setup, 3, &mut arm, &mut oracle, &options).unwrap();
+    let r = run_study(&setup, 3, &mut l, &options).unwrap();
     let (local, global) = (r.methods[0].stats.mean_mm, r.methods[1].stats.mean_mm);
     assert!(global > 1.0, "online_global {global} mm");
     assert!(
@@ -75,13 +73,17 @@ fn on_an_arm_with_unmodelled_errors_the_local_correction_beats_the_global_bundle
 #[test]
 fn the_methods_meet_the_same_noise_on_a_target() {
     // The same method twice on the same targets lands the same way: its noise stream is the
-    // target's, not what the methods before it drew.
+    // target's, not what the methods before it drew (another draw moves the tool by ~0.1 mm).
     let r = run(
         Variant::Paper,
         vec![22, 33],
         vec![Method::OnlinePaper, Method::Standard, Method::OnlinePaper],
     );
-    assert_eq!(r.methods[0].errors_mm, r.methods[2].errors_mm);
+    // Not to the bit: the IK (damped least squares from the joints now, as on a rig) starts
+    // from where the method before left the arm, and stops within its 0.1 µm tolerance.
+    for (a, b) in r.methods[0].errors_mm.iter().zip(&r.methods[2].errors_mm) {
+        assert!((a - b).abs() < 1e-5, "{a} mm vs {b} mm");
+    }
 }
 
 #[test]
@@ -97,71 +99,39 @@ fn unreachable_targets_are_dropped() {
 #[test]
 fn online_bundle_estimates_link_corrections_and_places_the_tool() {
     let setup = StudySetup::new(Variant::Paper, 3).unwrap();
-    let mut arm = SimArm::new(
-        setup.truth_arm.clone(),
-        setup.arm.clone(),
-        mock_hw::SimClock::new(),
-    )
-    .unwrap();
-    let mut oracle = OracleStereo::new(setup.truth_cameras.clone(), setup.sigma_px, 3).unwrap();
+    let mut l = oracle_loop(&setup, 3).unwrap();
     let preplan = study_preplan(&setup, 4000).unwrap();
-    let mut obs = Vec::new();
-    let mut samples: [Vec<Sample>; 2] = [Vec::new(), Vec::new()];
-    for q in &preplan {
-        let s = sample_at(
-            &setup,
-            &setup.nominal_arm,
-            &mut arm,
-            &mut oracle,
-            &setup.nominal_cameras,
-            q,
-        )
-        .unwrap();
-        let px = s.seen.unwrap();
-        for k in 0..2 {
-            samples[k].push(Sample::new(s.point, px[k]));
-        }
-        obs.push(Observation {
-            joints: s.reading,
-            pixels: [Some(px[0]), Some(px[1])],
-            misses: [None, None],
-            corners: [None, None],
-        });
-    }
-    let b = preplan_bundle(&setup, &obs, &setup.nominal_cameras).unwrap();
+    let obs = l.run_preplan(&preplan).unwrap();
+    assert!(obs.iter().all(|o| o.pixels.iter().all(Option::is_some)));
+    let fits = l.static_fit().unwrap();
+    let names = l.bundle_fit().unwrap().kinematic_names.clone();
     // Link lengths are among the corrections; the cameras' gauge (one overall scale) leaves
     // at most two of the three.
-    let lengths = b
-        .kinematic_names
-        .iter()
-        .filter(|n| n.ends_with("origin.x"))
-        .count();
-    assert!((1..=2).contains(&lengths), "{:?}", b.kinematic_names);
+    let lengths = names.iter().filter(|n| n.ends_with("origin.x")).count();
+    assert!((1..=2).contains(&lengths), "{names:?}");
+    let calibrations = Calibrations {
+        nominal: setup.nominal_cameras.clone(),
+        static_models: [fits[0].model.clone(), fits[1].model.clone()],
+        bundle: l.models().cloned().zip(l.corrected_kinematics().cloned()),
+    };
     let t = Vector3::new(0.52, 0.0, 0.15);
     let cue_px = project_pair(&setup.truth_cameras, &t, 0.0).unwrap();
-    let ctx = MethodContext {
-        setup: &setup,
-        static_models: &setup.nominal_cameras,
-        preplan_samples: &samples,
-        preplan_observations: &obs,
-        bundle: Some(&b),
-        cue_px: &cue_px,
-    };
-    let run = ctx
-        .online_bundle(
-            &mut arm,
-            &mut oracle,
-            hips::estimate::LocalCorrection::Shrunk,
-        )
-        .unwrap();
+    let run = Method::Online.run(&mut l, &calibrations, &cue_px).unwrap();
     // The approach comes down from above: its first samples can be above the image top.
     assert!(
         run.missed <= 6,
         "{} of 20 transition samples missed",
         run.missed
     );
-    let err_mm = (arm.truth_tool_position().unwrap() - t).norm() * 1000.0;
-    assert!(err_mm < 2.0, "online_bundle {err_mm} mm");
+    let err_mm = (l.arm.truth_tool_position().unwrap() - t).norm() * 1000.0;
+    assert!(err_mm < 2.0, "online {err_mm} mm");
+    // The loop comes back to the calibration for the next method.
+    let standard = Method::Standard
+        .run(&mut l, &calibrations, &cue_px)
+        .unwrap();
+    assert!(standard.residuals.is_none());
+    let err_mm = (l.arm.truth_tool_position().unwrap() - t).norm() * 1000.0;
+    assert!(err_mm > 10.0, "standard {err_mm} mm");
 }
 
 #[test]
@@ -184,11 +154,18 @@ fn working_branch_preplan_is_elbow_up_within_the_pitch_window() {
 fn backlash_take_up_makes_a_pose_independent_of_the_way_in() {
     let mut setup = StudySetup::new(Variant::Realistic, 1).unwrap();
     let goal = [0.1, -0.2, 1.0, 0.3];
+    // The loop's moves as the study sets them up (`rig::loop_settings`).
     let arrive = |setup: &StudySetup, from: [f64; 4]| {
         let mut arm: StudyArm =
             SimArm::new(setup.truth_arm.clone(), setup.arm.clone(), SimClock::new()).unwrap();
-        move_arm(setup, &mut arm, &from).unwrap();
-        move_arm(setup, &mut arm, &goal).unwrap();
+        let planner = loop_settings(setup, TagCentre::default()).planner;
+        let lower: Vec<f64> = setup.arm.limits_rad.iter().map(|l| l.0).collect();
+        for to in [&from[..], &goal[..]] {
+            let now = arm.read_joints().unwrap();
+            for q in planner.moves(&now, to, Some(&lower)).unwrap() {
+                arm.move_to(&q, Duration::from_secs(60)).unwrap();
+            }
+        }
         arm.truth_link_angles()
     };
     let below = [0.0, -0.3, 0.9, 0.2];

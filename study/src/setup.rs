@@ -1,10 +1,11 @@
 //! The study's fixed set-up (`paper-study.md`): arms, cameras, noise, approach, per variant.
 
 use hips::camera::CameraModel;
+use hips::chain_kinematics::ChainKinematics;
+use hips::kinematics::{Branch, Chain, IkOptions, JointSign};
 use nalgebra::Vector3;
 
 use crate::error::StudyError;
-use crate::nominal::NominalArm;
 use mock_hw::paper_arm::{PaperArm, TRUTH_LENGTHS_M};
 use mock_hw::paper_cameras::{drifted, paper_camera_pair};
 use mock_hw::sim_arm::{GravitySag, SimArmConfig};
@@ -74,7 +75,7 @@ pub struct StudySetup {
     pub variant: Variant,
     /// The nominal arm (link lengths 0.35, 0.30, 0.10 m), what every method uses:
     /// `hips::kinematics::Chain::paper_arm()`.
-    pub nominal_arm: NominalArm,
+    pub nominal_chain: Chain,
     /// The truth arm (+10, +6, +5 mm), only the simulator knows it.
     pub truth_arm: PaperArm,
     /// Nominal camera models (left, right): the flight standard's, and the fits' start.
@@ -112,7 +113,7 @@ pub struct StudySetup {
 impl StudySetup {
     /// The protocol's set-up for `variant`, noise and arm seeded by `seed`.
     pub fn new(variant: Variant, seed: u64) -> Result<Self, StudyError> {
-        let nominal_arm = NominalArm::paper();
+        let nominal_chain = Chain::paper_arm();
         let mut truth_arm = PaperArm::new(TRUTH_LENGTHS_M)?;
         if variant == Variant::Unmodelled {
             truth_arm = truth_arm.with_unmodelled(Unmodelled::for_seed(seed));
@@ -127,7 +128,11 @@ impl StudySetup {
         };
         let n = 4;
         let mut arm = SimArmConfig::ideal(n);
-        arm.limits_rad = nominal_arm.limits_rad();
+        arm.limits_rad = nominal_chain
+            .joints()
+            .iter()
+            .map(|j| (j.limits().lower, j.limits().upper))
+            .collect();
         arm.seed = seed ^ 0x05ee_da77;
         // Start folded up, in front of the cameras.
         arm.start_rad = vec![0.0, -0.3, 1.2, 0.3];
@@ -143,7 +148,7 @@ impl StudySetup {
         }
         Ok(Self {
             variant,
-            nominal_arm,
+            nominal_chain,
             truth_arm,
             nominal_cameras,
             truth_cameras,
@@ -166,5 +171,21 @@ impl StudySetup {
     /// The approach offset at the start (m, world): `(0, 0, −height)`.
     pub fn approach_offset(&self) -> Vector3<f64> {
         Vector3::new(0.0, 0.0, -self.approach_height_m)
+    }
+
+    /// The nominal kinematics every method runs on, as a rig states them
+    /// (`hips::chain_kinematics::ChainKinematics`): the nominal chain within the simulated
+    /// arm's joint limits, IK at the study's tool pitch on the elbow-up branch (`q3 > 0`).
+    pub fn nominal_kinematics(&self) -> Result<ChainKinematics, StudyError> {
+        let chain = self
+            .nominal_chain
+            .clone()
+            .with_joint_limits(&self.arm.limits_rad)?;
+        let ik =
+            IkOptions::tool_pitch(self.tool_pitch_rad).with_branch(Branch::Require(JointSign {
+                joint: 2,
+                positive: true,
+            }));
+        Ok(ChainKinematics::new(chain, ik))
     }
 }

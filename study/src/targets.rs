@@ -1,6 +1,9 @@
 //! The paper's 60 nominal target locations (`paper-study.md`, "Targets").
 
+use hips::kinematics::{paper_arm_ik, PAPER_ARM_LENGTHS_M};
 use nalgebra::Vector3;
+
+use crate::setup::StudySetup;
 
 /// Grid x values (m, forward).
 pub const GRID_X_M: [f64; 6] = [0.40, 0.46, 0.52, 0.58, 0.64, 0.70];
@@ -21,6 +24,20 @@ pub fn paper_target_grid() -> Vec<Vector3<f64>> {
         }
     }
     out
+}
+
+/// Whether the protocol keeps target `t` (m, world) as reachable: the closed-form IK of the
+/// nominal arm (`hips::kinematics::paper_arm_ik`) and of the truth arm both solve it at the
+/// study's tool pitch on the elbow-up branch, inside the simulated arm's joint limits.
+pub fn reachable(setup: &StudySetup, t: &Vector3<f64>) -> bool {
+    let within = |q: [f64; 4]| {
+        q.iter()
+            .zip(&setup.arm.limits_rad)
+            .all(|(v, (lo, hi))| v >= lo && v <= hi)
+    };
+    let nominal = paper_arm_ik(PAPER_ARM_LENGTHS_M, t, setup.tool_pitch_rad, true);
+    let truth = setup.truth_arm.ik(t, setup.tool_pitch_rad, true);
+    matches!((nominal, truth), (Ok(a), Ok(b)) if within(a) && within(b))
 }
 
 #[cfg(test)]

@@ -22,40 +22,18 @@ use hips::hips_loop::{HipsLoop, LoopSettings};
 use hips::kinematics::{Chain, IkOptions};
 use hips::planner::Kinematics;
 use hips::target::Target;
-use hips_study::run::study_preplan;
+use hips_study::study_preplan;
 use hips_study::{StudySetup, Variant};
 use mock_hw::paper_arm::TRUTH_LENGTHS_M;
-use mock_hw::render::{
-    Exposure, FiducialPattern, Outside, RenderSettings, Renderer, Scene, TagPattern,
-};
+use mock_hw::render::{Exposure, Outside, RenderSettings, Renderer};
 use mock_hw::servo_emu::{EmulatorConfig, ServoEmulator, ServoModel};
 use mock_hw::PaperArm;
-use mock_hw::{SceneFn, SimArm, SimClock, SimStereo, TruthHandle};
+use mock_hw::{SimArm, SimClock, SimStereo, TruthHandle};
 use nalgebra::Vector3;
 use vision::apriltag::{AprilTagConfig, AprilTagTracker};
 
 /// Width of the fiducial tag's black square (m).
 const TAG_SIZE_M: f64 = 0.06;
-
-/// The scene of the truth arm at link angles `q`: the tag on a plate at the flange, facing
-/// back along the last link.
-fn scene_of(truth: PaperArm) -> SceneFn {
-    let tag = TagPattern::tag36h11(0).unwrap();
-    Box::new(move |q: &[f64]| {
-        let fiducial = truth.flange_fiducial(
-            q,
-            Vector3::zeros(),
-            TAG_SIZE_M,
-            FiducialPattern::Tag(tag.clone()),
-        );
-        Scene {
-            fiducial,
-            board: None,
-            background: None,
-            sky: 0.7,
-        }
-    })
-}
 
 /// Rendering cameras with the truth models, following the arm through `truth`.
 fn cameras(setup: &StudySetup, truth: TruthHandle, clock: SimClock) -> SimStereo<CameraModel> {
@@ -71,7 +49,7 @@ fn cameras(setup: &StudySetup, truth: TruthHandle, clock: SimClock) -> SimStereo
         renderers,
         Exposure::default(),
         truth,
-        scene_of(setup.truth_arm.clone()),
+        setup.truth_arm.tag_scene(0, TAG_SIZE_M, None).unwrap(),
         clock,
         7,
     )

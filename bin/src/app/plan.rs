@@ -71,6 +71,7 @@ impl PlanSettings {
             workspace_m: self
                 .work_volume_m
                 .map(|(lo, hi)| (Vector3::from(lo), Vector3::from(hi))),
+            outline: None,
         }
     }
 }

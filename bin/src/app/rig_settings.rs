@@ -204,5 +204,6 @@ pub fn loop_settings(rig: &Rig, kinematics: &ChainKinematics) -> Result<LoopSett
             .corrections
             .parse::<Corrections>()
             .context("hips.corrections")?,
+        local_correction: Default::default(),
     })
 }

@@ -9,9 +9,8 @@ use anyhow::{Context, Result};
 use clap::{Args as ClapArgs, ValueEnum};
 use hips::hips_loop::TagCentre;
 use hips_study::{
-    run_study, Method, PreplanFamily, RunOptions, StudyArm, StudyReport, StudySetup, Variant,
+    oracle_loop, run_study, Method, PreplanFamily, RunOptions, StudyReport, StudySetup, Variant,
 };
-use mock_hw::{OracleStereo, SimArm, SimClock};
 
 use crate::app::demo_targets::TargetChoice;
 use crate::app::mock_rig::rig_or_default;
@@ -193,21 +192,19 @@ fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
     };
     let report = match variant {
         Variant::Paper | Variant::Drift | Variant::Unmodelled => {
-            let mut arm: StudyArm =
-                SimArm::new(setup.truth_arm.clone(), setup.arm.clone(), SimClock::new())?;
-            let mut oracle = OracleStereo::new(setup.truth_cameras.clone(), setup.sigma_px, seed)?;
-            run_study(&setup, seed, &mut arm, &mut oracle, &options)?
+            let mut l = oracle_loop(&setup, seed)?;
+            run_study(&setup, seed, &mut l, &options)?
         }
         Variant::Realistic => {
-            let (mut arm, mut sensor) =
-                realistic::realistic_rig(&setup, seed, args.tag_centre.into())?;
-            let r = run_study(&setup, seed, &mut arm, &mut sensor, &options)?;
+            let (mut l, log) = realistic::realistic_loop(&setup, seed, args.tag_centre.into())?;
+            let r = run_study(&setup, seed, &mut l, &options)?;
+            let log = log.lock().map(|g| g.clone()).unwrap_or_default();
             eprintln!(
                 "realistic: {} stereo captures, tag missed in {}",
-                sensor.captures, sensor.misses
+                log.captures, log.misses
             );
             for (k, name) in ["left", "right"].iter().enumerate() {
-                if let Some(e) = realistic::DetectionErrorStats::of(&sensor.centre_errors_px[k]) {
+                if let Some(e) = realistic::DetectionErrorStats::of(&log.centre_errors_px[k]) {
                     eprintln!(
                         "realistic: {name} tag centre − truth projection over {} detections: \
                          mean ({:+.3}, {:+.3}) px, σ ({:.3}, {:.3}) px, max {:.3} px",

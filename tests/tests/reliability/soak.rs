@@ -26,11 +26,10 @@ use hips::camera::CameraModel;
 use hips::estimate::FitOptions;
 use hips::hardware::{Arm, Detection, FiducialTracker, Frame, StereoCamera, StereoFrame};
 use hips::hips_loop::{HipsLoop, LoopSettings};
-use hips::planner::{Kinematics, PlannerSettings};
+use hips::planner::PlannerSettings;
 use hips::target::Target;
 use hips::HipsError;
-use hips_study::run::{study_ik, study_preplan};
-use hips_study::{StudyError, StudySetup, Variant};
+use hips_study::{study_preplan, StudySetup, Variant};
 use image::GrayImage;
 use mock_hw::paper_arm::PaperArm;
 use mock_hw::{Fault, FaultPlan, MockError, OracleStereo, SimArm, SimClock, TruthHandle};
@@ -183,79 +182,6 @@ impl FiducialTracker for FaultyTracker {
     }
 }
 
-/// The nominal kinematics the loop runs on: the nominal paper arm, IK at the study's tool
-/// pitch, elbow up, refused outside [`LIMITS_RAD`].
-#[derive(Clone)]
-struct NominalArm {
-    setup: StudySetup,
-}
-
-fn core_error(e: MockError) -> HipsError {
-    match e {
-        MockError::NotFinite { what, value } => HipsError::NotFinite { what, value },
-        MockError::JointLimit {
-            joint,
-            goal_rad,
-            min_rad,
-            max_rad,
-        } => HipsError::JointLimit {
-            joint: joint.to_string(),
-            value_rad: goal_rad,
-            lower_rad: min_rad,
-            upper_rad: max_rad,
-        },
-        MockError::Unreachable { target_m, reason } => HipsError::Unreachable {
-            target_m,
-            // The closed-form IK of the paper arm says why, not how far.
-            distance_m: f64::NAN,
-            reason,
-        },
-        other => HipsError::InvalidSetting {
-            what: "nominal paper arm".into(),
-            reason: other.to_string(),
-        },
-    }
-}
-
-fn study_error(e: StudyError) -> HipsError {
-    match e {
-        StudyError::Mock(m) => core_error(m),
-        StudyError::Hips(h) => h,
-        other => HipsError::InvalidSetting {
-            what: "nominal paper arm".into(),
-            reason: other.to_string(),
-        },
-    }
-}
-
-impl Kinematics for NominalArm {
-    fn dof(&self) -> usize {
-        4
-    }
-    fn fiducial_position(&self, q: &[f64]) -> hips::Result<Vector3<f64>> {
-        self.setup.nominal_arm.fk(q).map_err(study_error)
-    }
-    fn inverse(
-        &self,
-        target_m: &Vector3<f64>,
-        _tool_axis: Option<&Vector3<f64>>,
-        _seed: &[f64],
-    ) -> hips::Result<Vec<f64>> {
-        let q = study_ik(&self.setup, &self.setup.nominal_arm, target_m).map_err(study_error)?;
-        for (j, (v, (lo, hi))) in q.iter().zip(LIMITS_RAD).enumerate() {
-            if *v < lo || *v > hi {
-                return Err(HipsError::JointLimit {
-                    joint: j.to_string(),
-                    value_rad: *v,
-                    lower_rad: lo,
-                    upper_rad: hi,
-                });
-            }
-        }
-        Ok(q)
-    }
-}
-
 /// The defined end states of a failed approach under the injected faults.
 fn kind_of(e: &HipsError) -> Option<&'static str> {
     match e {
@@ -265,7 +191,9 @@ fn kind_of(e: &HipsError) -> Option<&'static str> {
         HipsError::NotFinite { what, .. } if what.contains("read back") => {
             Some("refused: NaN joint reading")
         }
-        HipsError::JointLimit { .. } | HipsError::Unreachable { .. } => Some("refused: target"),
+        HipsError::JointLimit { .. }
+        | HipsError::Unreachable { .. }
+        | HipsError::NearSingular { .. } => Some("refused: target"),
         HipsError::DegenerateData { .. } | HipsError::FitFailed { .. } => Some("refused: refit"),
         HipsError::Triangulation { .. } => Some("refused: triangulation"),
         _ => None,
@@ -347,9 +275,7 @@ fn soak_many_online_moves_with_seeded_faults() {
         arm,
         cameras,
         FaultyTracker(faults.clone()),
-        NominalArm {
-            setup: setup.clone(),
-        },
+        setup.nominal_kinematics().unwrap(),
         settings,
     )
     .with_nominal_models(nominal);

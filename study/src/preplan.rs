@@ -1,0 +1,112 @@
+//! The study's preplan (`paper-study.md`, "The preplanned trajectory"): poses from the
+//! generator of `hips::preplan` over the set-up's [`PreplanFamily`], judged only by the joint
+//! space, the reach and what the nominal chain and cameras say is visible; no target.
+
+use hips::camera::CameraModel;
+use hips::preplan::{generate_preplan, PreplanOptions};
+use hips::visibility::{Outline, VisibilityPolicy};
+use mock_hw::oracle::inside_image;
+use mock_hw::render::RayModel;
+use nalgebra::{Vector2, Vector3};
+
+use crate::error::StudyError;
+use crate::setup::{PreplanFamily, StudySetup};
+
+/// Stereo pixels (left, right) of one point.
+pub type StereoPx = [Vector2<f64>; 2];
+
+/// The pixels of `p` (m, world) in both `models`, when it lies `margin_px` inside both images.
+pub(crate) fn project_pair(
+    models: &[CameraModel; 2],
+    p: &Vector3<f64>,
+    margin_px: f64,
+) -> Option<StereoPx> {
+    let l = models[0].pixel(p)?;
+    let r = models[1].pixel(p)?;
+    (inside_image(&l, models[0].image_size(), margin_px)
+        && inside_image(&r, models[1].image_size(), margin_px))
+    .then_some([l, r])
+}
+
+/// The visibility rule of the study's preplan ([`hips::visibility::VisibilityPolicy`], the
+/// rule `hips calibrate` uses): the fiducial's centre 20 px inside both nominal images; for a
+/// flat fiducial (the realistic variant's plate) also its printed face (−x of the flange)
+/// within `max_view_angle_rad` of the direction to both cameras and the whole plate (its
+/// corners, a quarter of the side beyond the tag) 10 px inside both images.
+pub fn study_visibility(setup: &StudySetup) -> VisibilityPolicy {
+    VisibilityPolicy {
+        image_margin_px: 20.0,
+        facing: setup.max_view_angle_rad.map(|a| (-Vector3::x(), a)),
+        outline: setup.plate_size_m.map(|side| {
+            Outline::square(
+                *setup.nominal_chain.fiducial(),
+                Vector3::y(),
+                Vector3::z(),
+                1.25 * side,
+                10.0,
+            )
+        }),
+        ..VisibilityPolicy::default()
+    }
+}
+
+/// Maps the preplan generator's coordinates to joint angles (rad).
+type ToJoints = Box<dyn Fn(&[f64]) -> Vec<f64>>;
+
+/// The study's preplan: 40 poses from the generator over the set-up's [`PreplanFamily`],
+/// inside the joint limits, visible by [`study_visibility`] with the nominal chain and
+/// cameras.
+pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f64>>, StudyError> {
+    let limits = setup.arm.limits_rad.clone();
+    // Generator coordinates → joints.
+    let (coord_limits, to_joints): (Vec<(f64, f64)>, ToJoints) = match setup.preplan_family {
+        PreplanFamily::FullJointSpace => (limits.clone(), Box::new(|u: &[f64]| u.to_vec())),
+        PreplanFamily::WorkingBranch {
+            pitch_min_rad,
+            pitch_max_rad,
+        } => {
+            let mut l = limits.clone();
+            if l.len() != 4 {
+                return Err(StudyError::Config(format!(
+                    "working-branch preplan needs the 4-joint paper arm, got {} joints",
+                    l.len()
+                )));
+            }
+            l[2] = (l[2].0.max(0.0), l[2].1);
+            l[3] = (pitch_min_rad, pitch_max_rad);
+            (
+                l,
+                Box::new(|u: &[f64]| {
+                    vec![
+                        u[0],
+                        u[1],
+                        u[2],
+                        hips::kinematics::wrap_angle(u[3] - u[1] - u[2]),
+                    ]
+                }),
+            )
+        }
+    };
+    let options = PreplanOptions {
+        poses: setup.preplan_poses,
+        candidates,
+        limits_rad: coord_limits,
+        limit_margin_rad: 0.0,
+        joint_weight: 0.5,
+    };
+    let size = setup.nominal_cameras[0].image_size();
+    let within = |q: &[f64]| {
+        q.iter()
+            .zip(&limits)
+            .all(|(v, (lo, hi))| v >= lo && v <= hi)
+    };
+    let visibility = study_visibility(setup);
+    let poses = generate_preplan(&options, size, |u| {
+        let q = to_joints(u);
+        if !within(&q) {
+            return None;
+        }
+        visibility.check(&setup.nominal_chain, &setup.nominal_cameras, &q)
+    })?;
+    Ok(poses.into_iter().map(|p| to_joints(&p.q_rad)).collect())
+}
