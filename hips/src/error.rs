@@ -84,6 +84,10 @@ pub enum HipsError {
         /// What is wrong with its value.
         reason: String,
     },
+    /// A goal the safety guard ([`crate::safety::SafeArm`]) refused before anything was sent
+    /// to the arm, and why (a joint limit, the workspace box at the goal or on the way).
+    #[error("refused before sending: {0}")]
+    Refused(Box<HipsError>),
     /// An error from a hardware driver (arm, cameras, tracker), with what was being done.
     #[error("hardware error while {what}: {source}")]
     Hardware {

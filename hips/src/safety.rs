@@ -179,9 +179,10 @@ impl SafetyLimits {
     }
 }
 
-/// An [`Arm`] that checks every goal against [`SafetyLimits`] before passing it on; a refused
-/// goal never reaches the wrapped arm. Errors of the wrapped arm come back as
-/// [`HipsError::Hardware`].
+/// An [`Arm`] that checks every goal, and the straight joint path to it from where the arm
+/// is, against [`SafetyLimits`] before passing it on; a refused goal never reaches the wrapped
+/// arm. What every rig's arm is (`hips-bin`'s `open_rig`). Errors of the wrapped arm come back
+/// as [`HipsError::Hardware`].
 pub struct SafeArm<A, K> {
     arm: A,
     kinematics: K,
@@ -245,8 +246,21 @@ impl<A: Arm, K: Kinematics> Arm for SafeArm<A, K> {
             .map_err(hardware("reading the joints"))
     }
 
+    /// Check the goal, read where the arm is, check the straight joint path from there
+    /// ([`SafetyLimits::check_path`], what position-mode servos move along), and only then
+    /// send the goal. A refusal is [`HipsError::Refused`] and nothing was sent.
     fn move_to(&mut self, goal_rad: &[f64], timeout: Duration) -> Result<Vec<f64>> {
-        self.limits.check_goal(&self.kinematics, goal_rad)?;
+        let refused = |e: HipsError| HipsError::Refused(Box::new(e));
+        self.limits
+            .check_goal(&self.kinematics, goal_rad)
+            .map_err(refused)?;
+        let from = self
+            .arm
+            .read_joints()
+            .map_err(hardware("reading the joints before a move"))?;
+        self.limits
+            .check_path(&self.kinematics, &from, goal_rad)
+            .map_err(refused)?;
         self.arm
             .move_to(goal_rad, timeout)
             .map_err(hardware("moving to a checked goal"))
@@ -333,12 +347,18 @@ mod tests {
         let mut arm = SafeArm::new(Recorder::default(), Gantry, limits()).unwrap();
         let t = Duration::from_secs(1);
         arm.move_to(&[0.2, -0.3], t).unwrap();
-        let e = arm.move_to(&[1.2, 0.0], t).unwrap_err();
+        let why = |e: HipsError| match e {
+            HipsError::Refused(why) => *why,
+            other => panic!("not a refusal: {other}"),
+        };
+        let e = why(arm.move_to(&[1.2, 0.0], t).unwrap_err());
         assert!(
             matches!(e, HipsError::JointLimit { value_rad, .. } if value_rad == 1.2),
             "{e}"
         );
         let e = arm.move_to(&[0.8, 0.0], t).unwrap_err();
+        assert!(e.to_string().starts_with("refused before sending: "), "{e}");
+        let e = why(e);
         assert!(matches!(e, HipsError::OutsideWorkspace { .. }), "{e}");
         assert!(
             e.to_string().contains("(800.0, 0.0, 0.0) mm")
@@ -348,7 +368,7 @@ mod tests {
         assert!(e.to_string().contains("the fiducial"), "{e}");
         let e = arm.move_to(&[f64::NAN, 0.0], t).unwrap_err();
         assert!(e.to_string().contains("goal joint 0"), "{e}");
-        let e = arm.move_to(&[0.0], t).unwrap_err();
+        let e = why(arm.move_to(&[0.0], t).unwrap_err());
         assert!(matches!(e, HipsError::JointCount { got: 1, .. }), "{e}");
         // Only the one good goal reached the arm.
         assert_eq!(arm.inner().sent, vec![vec![0.2, -0.3]]);
@@ -399,6 +419,20 @@ mod tests {
         );
         wide.check_goal(&Bent, &[-0.4, 0.4]).unwrap();
         wide.check_path(&Bent, &[0.4, -0.4], &[0.3, -0.3]).unwrap();
+        // The guarded arm checks the path from where it is: the good goal is refused from
+        // (0.4, −0.4), and nothing is sent.
+        let at = Recorder {
+            sent: vec![vec![0.4, -0.4]],
+        };
+        let mut arm = SafeArm::new(at, Bent, wide).unwrap();
+        let t = Duration::from_secs(1);
+        let e = arm.move_to(&[-0.4, 0.4], t).unwrap_err().to_string();
+        assert!(
+            e.contains("refused before sending") && e.contains("step"),
+            "{e}"
+        );
+        arm.move_to(&[0.3, -0.3], t).unwrap();
+        assert_eq!(arm.inner().sent, vec![vec![0.4, -0.4], vec![0.3, -0.3]]);
     }
 
     #[test]

@@ -32,11 +32,13 @@ pub(crate) fn project_pair(
 /// rule `hips calibrate` uses): the fiducial's centre 20 px inside both nominal images; for a
 /// flat fiducial (the realistic variant's plate) also its printed face (−x of the flange)
 /// within `max_view_angle_rad` of the direction to both cameras and the whole plate (its
-/// corners, a quarter of the side beyond the tag) 10 px inside both images.
+/// corners, a quarter of the side beyond the tag) 10 px inside both images; with
+/// [`StudySetup::preplan_volume_m`] the tool point inside that volume.
 pub fn study_visibility(setup: &StudySetup) -> VisibilityPolicy {
     VisibilityPolicy {
         image_margin_px: 20.0,
         facing: setup.max_view_angle_rad.map(|a| (-Vector3::x(), a)),
+        workspace_m: setup.preplan_volume_m,
         outline: setup.plate_size_m.map(|side| {
             Outline::square(
                 *setup.nominal_chain.fiducial(),

@@ -6,6 +6,7 @@ use hips::kinematics::{Branch, Chain, IkOptions, JointSign};
 use nalgebra::Vector3;
 
 use crate::error::StudyError;
+use crate::targets::{GRID_X_M, GRID_Y_M, GRID_Z_M};
 use mock_hw::paper_arm::{PaperArm, TRUTH_LENGTHS_M};
 use mock_hw::paper_cameras::{drifted, paper_camera_pair};
 use mock_hw::sim_arm::{GravitySag, SimArmConfig};
@@ -90,6 +91,10 @@ pub struct StudySetup {
     pub preplan_poses: usize,
     /// Where the preplan's poses are drawn from.
     pub preplan_family: PreplanFamily,
+    /// The volume where the work happens (min, max corners, world m): when set, the preplan
+    /// keeps only poses whose tool point is inside it ([`StudySetup::target_volume_m`] is the
+    /// protocol's); `None` (the default): anywhere the arm reaches and the cameras see.
+    pub preplan_volume_m: Option<(Vector3<f64>, Vector3<f64>)>,
     /// Transition samples (the protocol: 20).
     pub transition_steps: usize,
     /// Start of the approach above the estimate (m, along −z).
@@ -159,6 +164,7 @@ impl StudySetup {
                 pitch_min_rad: 0.0,
                 pitch_max_rad: std::f64::consts::FRAC_PI_2,
             },
+            preplan_volume_m: None,
             transition_steps: 20,
             approach_height_m: 0.10,
             tool_pitch_rad: std::f64::consts::FRAC_PI_4,
@@ -171,6 +177,17 @@ impl StudySetup {
     /// The approach offset at the start (m, world): `(0, 0, −height)`.
     pub fn approach_offset(&self) -> Vector3<f64> {
         Vector3::new(0.0, 0.0, -self.approach_height_m)
+    }
+
+    /// The protocol's work volume (min, max corners, world m): the box of the 60 target grid
+    /// points, extended up (−z) by the approach height, where the approaches start. Declared
+    /// by the protocol, not computed from the kept targets.
+    pub fn target_volume_m(&self) -> (Vector3<f64>, Vector3<f64>) {
+        let (x, y, z) = (GRID_X_M, GRID_Y_M, GRID_Z_M);
+        (
+            Vector3::new(x[0], y[0], z[0] - self.approach_height_m),
+            Vector3::new(x[x.len() - 1], y[y.len() - 1], z[z.len() - 1]),
+        )
     }
 
     /// The nominal kinematics every method runs on, as a rig states them

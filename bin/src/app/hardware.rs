@@ -47,6 +47,7 @@ use hips::chain_kinematics::ChainKinematics;
 use hips::hardware::{Arm, StopToken};
 use hips::hips_loop::{HipsLoop, LoopSettings};
 use hips::kinematics::Chain;
+use hips::safety::{SafeArm, SafetyLimits};
 use mock_hw::render::{Exposure, RenderSettings, Renderer};
 use mock_hw::{MockError, OracleStereo, SimArm, SimClock, SimStereo, TruthHandle};
 use nalgebra::Vector3;
@@ -77,9 +78,6 @@ pub enum HardwareError {
     /// The oracle tracker was asked for more images than the oracle cameras captured.
     #[error("oracle tracker: no oracle measurement pending (capture a pair first)")]
     OracleEmpty,
-    /// A goal refused before it was sent: beyond a joint limit or the rig's workspace box.
-    #[error("refused before sending: {0}")]
-    Refused(#[from] hips::HipsError),
 }
 
 /// The arm driver of a rig.
@@ -102,9 +100,6 @@ pub struct RigArm {
     pub driver: RigArmDriver,
     /// The joint speed moves are commanded with (rad/s).
     pub speed_rad_s: f64,
-    /// Every goal and the straight joint-space path to it (once per degree) are checked against
-    /// these ([`guard_limits`]) before anything is sent.
-    pub guard: Option<(ChainKinematics, hips::safety::SafetyLimits)>,
     /// Hardware in the loop: the simulated cameras' view of the arm, set to the joint angles
     /// the real servos report plus these offsets (rad, `[mock]` joint offset errors).
     pub hil: Option<(TruthHandle, Vec<f64>)>,
@@ -150,15 +145,7 @@ impl Arm for RigArm {
     }
 
     fn move_to(&mut self, goal_rad: &[f64], timeout: Duration) -> Result<Vec<f64>, HardwareError> {
-        if let Some((kinematics, limits)) = &self.guard {
-            limits.check_goal(kinematics, goal_rad)?;
-        }
         let from = self.read_joints()?;
-        if let Some((kinematics, limits)) = &self.guard {
-            // Every degree of the way, before the first byte, on every rig: the simulated arm
-            // refuses what a real one would.
-            limits.check_path(kinematics, &from, goal_rad)?;
-        }
         let travel = from
             .iter()
             .zip(goal_rad)
@@ -214,9 +201,11 @@ pub struct OpenOptions {
     pub port: Option<PathBuf>,
 }
 
-/// Safety limits of the rig file, in SI.
+/// The rig file's `[safety]`, in SI: the workspace box of [`guard_limits`] (the
+/// [`hips::safety::SafetyLimits`] every goal and path is checked against, by the
+/// [`SafeArm`] every rig's arm is), the joint speed cap and what to do on exit.
 #[derive(Debug, Clone, PartialEq)]
-pub struct SafetyLimits {
+pub struct SafetySettings {
     /// Lower corner of the allowed workspace of the arm's guarded points (m, arm base frame).
     pub workspace_min_m: Vector3<f64>,
     /// Upper corner of the allowed workspace of the arm's guarded points (m, arm base frame).
@@ -230,11 +219,8 @@ pub struct SafetyLimits {
 /// What every goal and every path of a rig's arm is checked against before a byte is sent:
 /// the nominal chain's joint limits and the rig's `[safety]` workspace box, for the chain's
 /// moving joint origins, tool and fiducial ([`hips::planner::Kinematics::guarded_points`]).
-pub fn guard_limits(
-    kinematics: &ChainKinematics,
-    safety: &SafetyLimits,
-) -> hips::safety::SafetyLimits {
-    hips::safety::SafetyLimits {
+pub fn guard_limits(kinematics: &ChainKinematics, safety: &SafetySettings) -> SafetyLimits {
+    SafetyLimits {
         joint_limits_rad: kinematics
             .chain
             .joints()
@@ -246,13 +232,17 @@ pub fn guard_limits(
     }
 }
 
+/// A rig's arm behind the safety guard: every goal, and the straight joint path to it, checked
+/// against the chain's joint limits and the `[safety]` box before it reaches the driver.
+pub type GuardedArm = SafeArm<RigArm, ChainKinematics>;
+
 /// The HIPS loop over a rig's erased hardware.
-pub type RigLoop = HipsLoop<RigArm, RigCameras, RigTracker, ChainKinematics>;
+pub type RigLoop = HipsLoop<GuardedArm, RigCameras, RigTracker, ChainKinematics>;
 
 /// Everything opened from a rig file.
 pub struct RigHardware {
-    /// The arm.
-    pub arm: RigArm,
+    /// The arm, guarded.
+    pub arm: GuardedArm,
     /// The stereo cameras.
     pub cameras: RigCameras,
     /// The fiducial tracker.
@@ -264,7 +254,7 @@ pub struct RigHardware {
     /// Loop settings from `[arm]` and `[hips]`.
     pub settings: LoopSettings,
     /// Safety limits from `[safety]`.
-    pub safety: SafetyLimits,
+    pub safety: SafetySettings,
     /// Ground truth, for a mock rig.
     pub truth: Option<MockTruth>,
     /// A short description of the drivers, for reports (`mock arm, rendered cameras, apriltag`).
@@ -280,7 +270,7 @@ impl RigHardware {
 
     /// Whether the arm is real hardware (ask before moving it).
     pub fn is_real_arm(&self) -> bool {
-        !matches!(self.arm.driver, RigArmDriver::Mock(_))
+        !matches!(self.arm.inner().driver, RigArmDriver::Mock(_))
     }
 
     /// Put the hardware into a [`RigLoop`] started from the nominal models; the ground truth
@@ -389,7 +379,7 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
     let settings = loop_settings(rig, &kinematics)?;
     let s = &rig.safety;
     let mm = |v: [f64; 3]| Vector3::new(v[0], v[1], v[2]) / 1000.0;
-    let safety = SafetyLimits {
+    let safety = SafetySettings {
         workspace_min_m: mm(s.workspace_min_mm),
         workspace_max_m: mm(s.workspace_max_mm),
         max_joint_speed_rad_s: s.max_joint_speed_deg_s.to_radians(),
@@ -448,14 +438,9 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
         }
     };
 
-    let guard = guard_limits(&kinematics, &safety);
-    guard
-        .validate()
-        .context("the rig's [safety] workspace box or the chain's joint limits")?;
     let mut arm = RigArm {
         driver,
         speed_rad_s: arm_speed_rad_s(rig),
-        guard: Some((kinematics.clone(), guard)),
         hil,
         recorder: None,
     };
@@ -465,6 +450,10 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
         arm.read_joints()
             .context("reading the servos for the simulated cameras")?;
     }
+    // Every goal and the straight joint path to it (once per degree), before the first byte,
+    // on every rig: the simulated arm refuses what a real one would.
+    let arm = SafeArm::new(arm, kinematics.clone(), guard_limits(&kinematics, &safety))
+        .context("the rig's [safety] workspace box or the chain's joint limits")?;
 
     let (cameras, tracker) = match rig.cameras.driver {
         CameraDriver::Mock => {

@@ -23,7 +23,7 @@ use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::fit_report::image_size;
-use super::hardware::{guard_limits, RigHardware, SafetyLimits};
+use super::hardware::{guard_limits, RigHardware, SafetySettings};
 use crate::rig::Rig;
 
 /// The plan file of a run folder.
@@ -124,7 +124,7 @@ pub type PlannedPose = (Vec<f64>, [Vector2<f64>; 2]);
 pub fn make_plan(
     kinematics: &ChainKinematics,
     nominal: &[CameraModel; 2],
-    safety: &SafetyLimits,
+    safety: &SafetySettings,
     settings: &PlanSettings,
     start_rad: Option<&[f64]>,
 ) -> Result<Vec<PlannedPose>> {
@@ -275,7 +275,7 @@ pub fn order_by_safe_paths(
 pub fn pose_in_view(
     kinematics: &ChainKinematics,
     nominal: &[CameraModel; 2],
-    safety: &SafetyLimits,
+    safety: &SafetySettings,
     settings: &PlanSettings,
     q: &[f64],
 ) -> Option<[Vector2<f64>; 2]> {
@@ -451,7 +451,7 @@ mod tests {
         let kinematics = nominal_kinematics(&loaded).unwrap();
         let nominal = nominal_models(&loaded).unwrap();
         let rig = &loaded.rig;
-        let safety = SafetyLimits {
+        let safety = SafetySettings {
             workspace_min_m: Vector3::from(rig.safety.workspace_min_mm) / 1000.0,
             workspace_max_m: Vector3::from(rig.safety.workspace_max_mm) / 1000.0,
             max_joint_speed_rad_s: 1.0,

@@ -59,7 +59,7 @@ pub fn attach(mut hw: RigHardware, path: &Path) -> Result<(RigHardware, Recorder
         },
     )?;
     rec.camera_models(&hw.nominal_models);
-    hw.arm.recorder = Some(rec.clone());
+    hw.arm.inner_mut().recorder = Some(rec.clone());
     let cameras = hw.cameras;
     hw.cameras = RigCameras::Recorded(Box::new(cameras), rec.clone());
     let tracker = hw.tracker;

@@ -190,7 +190,7 @@ fn coverage_line(pixels: &[[Vector2<f64>; 2]], plan_models: &[(u32, u32); 2]) ->
 /// The Homing Offsets the rig's Feetech servos reported at connect (joint order), or `None`
 /// for an arm without them (a simulated one: the rig's `homing_offset_counts` are used).
 fn lerobot_servo_homing(hw: &RigHardware) -> Option<Vec<i32>> {
-    match &hw.arm.driver {
+    match &hw.arm.inner().driver {
         RigArmDriver::Feetech(arm) => Some(
             arm.connect_report()
                 .servos

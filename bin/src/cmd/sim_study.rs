@@ -84,6 +84,10 @@ pub struct Args {
     /// Tool-pitch window of the working-branch preplan (degrees below horizontal, MIN,MAX).
     #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [0.0, 90.0])]
     pub preplan_pitch_deg: Vec<f64>,
+    /// Keep only preplan poses whose tool point lies in the protocol's work volume (the
+    /// target grid's box and the approach height above it; no target is looked at).
+    #[arg(long)]
+    pub preplan_in_target_volume: bool,
     /// Also run On-Line HIPS with these transition weights (comma separated: `linear:S`,
     /// `const:W`, `exp:G`, `last:K:W`; preplan W = 1), each as `online_<weights>`.
     #[arg(long, value_delimiter = ',')]
@@ -154,6 +158,9 @@ fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
         },
         (PreplanArg::Working, w) => anyhow::bail!("--preplan-pitch-deg {w:?}: give MIN,MAX"),
     };
+    if args.preplan_in_target_volume {
+        setup.preplan_volume_m = Some(setup.target_volume_m());
+    }
     if !(args.sigma_px.is_finite() && args.sigma_px >= 0.0) {
         anyhow::bail!("--sigma-px {}: give a noise σ ≥ 0 in pixels", args.sigma_px);
     }
