@@ -561,7 +561,7 @@ fn solve(
         (s / v.len().max(1) as f64).sqrt()
     };
     let sigma2 = r.norm_squared() / (m - n) as f64;
-    let jtj = j.tr_mul(&j);
+    let jtj = j.transpose() * &j;
     let condition_number = scaled_condition(&jtj);
     let cov = jtj.try_inverse().ok_or_else(|| HipsError::DegenerateData {
         reason: "bundle fit: singular normal matrix at the optimum".into(),

@@ -177,8 +177,11 @@ pub fn minimise_normal<N: NormalProblem>(
     let mut lambda = LAMBDA_START;
     let mut nu = 2.0;
     let termination = loop {
-        let a = j.tr_mul(&j);
-        let g = j.tr_mul(&r);
+        // Jᵀ once, then a matrix product (nalgebra's blocked GEMM), not `tr_mul`'s column dot
+        // products: on the bundle with tag corners (1200 × 40) it was half the refit's time.
+        let jt = j.transpose();
+        let a = &jt * &j;
+        let g = &jt * &r;
         // gtol: the largest cosine between the residual and a Jacobian column.
         let r_norm = r.norm();
         let cos_max = (0..n)
