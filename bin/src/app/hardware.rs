@@ -105,6 +105,9 @@ pub struct RigArm {
     pub hil: Option<(TruthHandle, Vec<f64>)>,
     /// `--record`: every joint reading also goes to the recording.
     pub recorder: Option<Recorder>,
+    /// The last joints read or arrived at (rad), for the next move's timeout: the safety guard
+    /// in front reads the joints just before every move, so the move need not read again.
+    pub last_joints: Option<Vec<f64>>,
 }
 
 impl RigArm {
@@ -141,11 +144,15 @@ impl Arm for RigArm {
         if let Some(r) = &self.recorder {
             r.joints(&q);
         }
+        self.last_joints = Some(q.clone());
         Ok(q)
     }
 
     fn move_to(&mut self, goal_rad: &[f64], timeout: Duration) -> Result<Vec<f64>, HardwareError> {
-        let from = self.read_joints()?;
+        let from = match self.last_joints.take() {
+            Some(q) if q.len() == goal_rad.len() => q,
+            _ => self.read_joints()?,
+        };
         let travel = from
             .iter()
             .zip(goal_rad)
@@ -162,10 +169,12 @@ impl Arm for RigArm {
         if let Some(r) = &self.recorder {
             r.joints(&q);
         }
+        self.last_joints = Some(q.clone());
         Ok(q)
     }
 
     fn stop(&mut self) -> Result<(), HardwareError> {
+        self.last_joints = None;
         match &mut self.driver {
             RigArmDriver::Mock(a) => a.stop()?,
             RigArmDriver::Dynamixel(a) => a.stop()?,
@@ -175,6 +184,7 @@ impl Arm for RigArm {
     }
 
     fn torque_off(&mut self) -> Result<(), HardwareError> {
+        self.last_joints = None;
         match &mut self.driver {
             RigArmDriver::Mock(a) => a.torque_off()?,
             RigArmDriver::Dynamixel(a) => a.torque_off()?,
@@ -443,6 +453,7 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
         speed_rad_s: arm_speed_rad_s(rig),
         hil,
         recorder: None,
+        last_joints: None,
     };
     arm.set_stop_token(super::signals::stop_token());
     super::signals::set_torque_off_on_exit(s.torque_off_on_exit);
