@@ -29,7 +29,6 @@
 //!
 //! Units: SI inside (m, rad, s); the rig file's mm/deg are converted here.
 
-use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -49,12 +48,12 @@ use hips::hips_loop::{HipsLoop, LoopSettings};
 use hips::kinematics::Chain;
 use hips::safety::{SafeArm, SafetyLimits};
 use mock_hw::render::{Exposure, RenderSettings, Renderer};
-use mock_hw::{MockError, OracleStereo, SimArm, SimClock, SimStereo, TruthHandle};
+use mock_hw::{MockError, OracleCameras, OracleStereo, SimArm, SimClock, SimStereo, TruthHandle};
 use nalgebra::Vector3;
 use vision::VisionError;
 
-use super::mock_hardware::{mock_parts, mock_scene, oracle_corners, OracleQueue};
-pub use super::mock_hardware::{MockTruth, OracleCameras, TruthArm};
+use super::mock_hardware::{mock_parts, mock_scene, oracle_corners};
+pub use super::mock_hardware::{MockTruth, TruthArm};
 pub use super::rig_cameras::{open_v4l2_cameras, RigCameras};
 use super::rig_settings::{loop_settings, nominal_kinematics, nominal_models};
 use super::rig_tracker::tracker_of;
@@ -75,9 +74,6 @@ pub enum HardwareError {
     /// A fiducial tracker.
     #[error("tracker: {0}")]
     Vision(#[from] VisionError),
-    /// The oracle tracker was asked for more images than the oracle cameras captured.
-    #[error("oracle tracker: no oracle measurement pending (capture a pair first)")]
-    OracleEmpty,
 }
 
 /// The arm driver of a rig.
@@ -472,21 +468,26 @@ pub fn open_rig(loaded: &LoadedRig, options: &OpenOptions) -> Result<RigHardware
                 bail!("cameras.driver = \"mock\": no simulated arm to draw");
             };
             if oracle {
-                let queue: OracleQueue = Arc::new(Mutex::new(VecDeque::new()));
-                let cams = OracleCameras {
-                    oracle: OracleStereo::new(
-                        t.cameras.clone(),
-                        rig.hips.pixel_sigma_px,
-                        rig.mock.seed,
-                    )?,
-                    corners: oracle_corners(rig, &t, &kinematics)?,
-                    truth: t,
-                    queue: queue.clone(),
-                    sequence: 0,
-                };
+                let oracle =
+                    OracleStereo::new(t.cameras.clone(), rig.hips.pixel_sigma_px, rig.mock.seed)?;
+                let at = t.clone();
+                let (mut cams, tracker) = OracleCameras::new(
+                    oracle,
+                    Box::new(move || at.fiducial_position()),
+                    t.clock.clone(),
+                );
+                if let Some((mut scene, noise)) = oracle_corners(rig, &t, &kinematics)? {
+                    let handle = t.handle.clone();
+                    cams = cams.with_corners(
+                        Box::new(move || {
+                            Ok(scene(&handle.link_angles()).fiducial.map(|f| f.corners()))
+                        }),
+                        noise,
+                    );
+                }
                 (
                     RigCameras::Oracle(Box::new(cams)),
-                    RigTracker::Oracle(queue),
+                    RigTracker::Oracle(tracker),
                 )
             } else {
                 let settings = RenderSettings::default();

@@ -1,101 +1,24 @@
 //! The simulated side of a mock rig (`arm.driver = "mock"`, `cameras.driver = "mock"`): the
 //! truth arm and cameras perturbed from the nominal ones as `[mock]` says, the scene the
-//! rendering cameras draw, the oracle cameras, and [`MockTruth`] for scoring. Used by
+//! rendering cameras draw, the oracle's tag corners, and [`MockTruth`] for scoring (the oracle
+//! cameras are `mock_hw::OracleCameras`). Used by
 //! [`super::hardware::open_rig`].
 
-use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use hips::camera::CameraModel;
 use hips::chain_kinematics::ChainKinematics;
-use hips::hardware::{Frame, StereoCamera, StereoFrame};
-use image::GrayImage;
 use mock_hw::chain_truth::{ChainTruth, FlangeTag};
 use mock_hw::paper_arm::NOMINAL_LENGTHS_M;
 use mock_hw::paper_cameras::drifted;
 use mock_hw::render::{Background, FiducialPattern, Scene, TagPattern, TargetBoard};
 use mock_hw::PaperArm;
 use mock_hw::{MockError, OracleStereo, SimArmConfig, SimClock, TruthHandle, TruthKinematics};
-use nalgebra::{Isometry3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
-use super::hardware::{arm_speed_rad_s, HardwareError};
+use super::hardware::arm_speed_rad_s;
 use crate::rig::{FiducialKind, Rig};
-
-/// What the oracle saw of the fiducial in one image: its centre and, for a tag, its corners.
-pub(super) type OracleSeen = (Vector2<f64>, Option<[Vector2<f64>; 4]>);
-
-/// What the oracle cameras measured for the last pair, waiting for the oracle tracker.
-pub(super) type OracleQueue = Arc<Mutex<VecDeque<Option<OracleSeen>>>>;
-
-pub(super) fn lock_queue(
-    q: &OracleQueue,
-) -> std::sync::MutexGuard<'_, VecDeque<Option<OracleSeen>>> {
-    match q.lock() {
-        Ok(g) => g,
-        Err(poisoned) => poisoned.into_inner(),
-    }
-}
-
-/// Oracle "cameras": each capture projects the truth fiducial with the truth cameras (plus
-/// noise) and hands the two pixels to the paired [`RigTracker::Oracle`]; the frames are 1×1
-/// placeholders. For fast tests and the paper's measurement model (no images). With a tag's
-/// scene, its four corners too, each with its own noise from a second stream (the centres'
-/// noise stays the draws it was without corners).
-pub struct OracleCameras {
-    pub(super) oracle: OracleStereo<CameraModel>,
-    pub(super) truth: MockTruth,
-    pub(super) queue: OracleQueue,
-    pub(super) sequence: u64,
-    /// The scene the rendering cameras would draw (where the tag's corners are), and the noise
-    /// of the corners; `None`: centres only.
-    pub(super) corners: Option<(mock_hw::SceneFn, OracleStereo<CameraModel>)>,
-}
-
-impl OracleCameras {
-    /// The tag's corners, seen by both cameras (noisy), or `None` (no tag scene, or a corner
-    /// outside an image).
-    fn corners_seen(&mut self) -> Option<[[Vector2<f64>; 4]; 2]> {
-        let (scene, oracle) = self.corners.as_mut()?;
-        let fiducial = scene(&self.truth.handle.link_angles()).fiducial?;
-        let mut out = [[Vector2::zeros(); 4]; 2];
-        for (c, p) in fiducial.corners().iter().enumerate() {
-            let seen = oracle.observe(p)?;
-            out[0][c] = seen[0];
-            out[1][c] = seen[1];
-        }
-        Some(out)
-    }
-}
-
-impl StereoCamera for OracleCameras {
-    type Error = HardwareError;
-
-    fn capture(&mut self) -> Result<StereoFrame, HardwareError> {
-        let p = self.truth.fiducial_position()?;
-        let seen = self.oracle.observe(&p);
-        let corners = self.corners_seen();
-        {
-            let mut q = lock_queue(&self.queue);
-            q.clear();
-            for k in 0..2 {
-                q.push_back(seen.map(|s| (s[k], corners.map(|c| c[k]))));
-            }
-        }
-        self.truth.clock.advance(Duration::from_millis(33));
-        let frame = |sequence| Frame {
-            image: GrayImage::new(1, 1),
-            timestamp: self.truth.clock.now(),
-            sequence,
-        };
-        self.sequence += 1;
-        Ok(StereoFrame {
-            left: frame(self.sequence),
-            right: frame(self.sequence),
-        })
-    }
-}
 
 /// The truth arm of a mock rig: the paper arm in closed form, or any chain (URDF or chain
 /// file, e.g. the SO-101) perturbed as `[mock]` says.

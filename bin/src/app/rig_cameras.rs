@@ -16,8 +16,8 @@ use hips_bin::record::Recorder;
 use mock_hw::SimStereo;
 
 use super::hardware::HardwareError;
-use super::mock_hardware::OracleCameras;
 use crate::rig::{identity_of, CameraSection, FocusField};
+use mock_hw::OracleCameras;
 
 /// The stereo cameras of a rig.
 pub enum RigCameras {

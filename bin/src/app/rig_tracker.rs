@@ -11,8 +11,8 @@ use vision::apriltag::{AprilTagConfig, AprilTagTracker, TagFamily};
 use vision::blob::{BlobConfig, BlobPolarity, BlobTracker};
 
 use super::hardware::HardwareError;
-use super::mock_hardware::{lock_queue, OracleQueue};
 use crate::rig::{FiducialKind, Rig};
+use mock_hw::OracleTracker;
 
 /// The fiducial tracker of a rig.
 pub enum RigTracker {
@@ -21,7 +21,7 @@ pub enum RigTracker {
     /// A round blob (`fiducial.kind = "blob"`).
     Blob(Box<BlobTracker>),
     /// The oracle's measurements, in capture order (left, then right).
-    Oracle(OracleQueue),
+    Oracle(OracleTracker),
     /// Any of the above, each answer also going to the recording (`--record`).
     Recorded(Box<RigTracker>, Recorder),
 }
@@ -37,17 +37,7 @@ impl FiducialTracker for RigTracker {
         Ok(match self {
             RigTracker::AprilTag(t) => t.find(image, predicted_px)?,
             RigTracker::Blob(t) => t.find(image, predicted_px)?,
-            RigTracker::Oracle(q) => {
-                let seen = lock_queue(q)
-                    .pop_front()
-                    .ok_or(HardwareError::OracleEmpty)?;
-                seen.map(|(center, corners)| Detection {
-                    id: None,
-                    center,
-                    corners,
-                    margin: f64::INFINITY,
-                })
-            }
+            RigTracker::Oracle(t) => t.find(image, predicted_px)?,
             RigTracker::Recorded(t, r) => {
                 let found = t.find(image, predicted_px)?;
                 r.detection(found.as_ref());
