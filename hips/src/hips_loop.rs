@@ -415,6 +415,16 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         Ok(fits)
     }
 
+    /// The bundle's options from the loop's settings: the corrections of
+    /// [`LoopSettings::corrections`] and the camera parameters of [`LoopSettings::fit`] (a
+    /// rig's `[hips] fit`, as the Static fit and the camera estimator fit them).
+    fn bundle_options(&self, chain: &crate::kinematics::Chain) -> Result<BundleOptions> {
+        Ok(BundleOptions {
+            spec: self.settings.fit.spec,
+            ..BundleOptions::with_corrections(chain, &self.settings.corrections)?
+        })
+    }
+
     /// The bundle fit of the preplan (beyond the paper): both cameras and the kinematic
     /// corrections of [`LoopSettings::corrections`] fitted together to the preplan
     /// observations, from the Static models (run [`HipsLoop::static_fit`] first) or else the
@@ -443,7 +453,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
                          static fit first"
                     .into(),
             })?;
-        let options = BundleOptions::with_corrections(chain, &self.settings.corrections)?;
+        let options = self.bundle_options(chain)?;
         let fit = bundle_fit(chain, &self.preplan, [&start[0], &start[1]], &options)?;
         let corrected = self
             .kinematics
@@ -495,7 +505,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
                         reason: "the loop's kinematics are not a chain that can be corrected"
                             .into(),
                     })?;
-                let options = BundleOptions::with_corrections(chain, &self.settings.corrections)?;
+                let options = self.bundle_options(chain)?;
                 let fit = self
                     .bundle
                     .clone()

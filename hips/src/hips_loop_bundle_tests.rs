@@ -10,10 +10,11 @@ use image::GrayImage;
 use nalgebra::{Vector2, Vector3};
 
 use crate::camera::CameraModel;
+use crate::camera::FitSet;
 use crate::chain_kinematics::ChainKinematics;
 use crate::estimate::{
     bundle_fit, bundle_refit, BundleEstimator, BundleOptions, CameraEstimator, Corrections,
-    Estimator, EstimatorKind, Observation, WeightPolicy,
+    Estimator, EstimatorKind, FitOptions, Observation, WeightPolicy,
 };
 use crate::hardware::{Arm, Detection, FiducialTracker, Frame, StereoCamera, StereoFrame};
 use crate::hips_loop::{HipsLoop, LoopSettings};
@@ -268,4 +269,32 @@ fn the_loop_runs_either_estimator_on_a_chain_arm() {
     // Noise-free: the bundle's corrected chain is exact; the camera-only local fit nearly so.
     assert!(errors[1] < 1e-6, "bundle {} m", errors[1]);
     assert!(errors[0] < 1e-3, "camera {} m", errors[0]);
+}
+
+#[test]
+fn the_bundle_fits_the_camera_parameters_the_loop_settings_name() {
+    // A rig's `[hips] fit = "extrinsics"` holds for the bundle too, not only for eq. 1.
+    let mut names = Vec::new();
+    for fit in [FitSet::All, FitSet::Extrinsics] {
+        let joints = Rc::new(RefCell::new(vec![0.0, 0.2, 1.0, 0.3]));
+        let settings = LoopSettings {
+            fit: FitOptions::default().with_fit_set(fit),
+            ..LoopSettings::default()
+        };
+        let mut hips = HipsLoop::new(
+            ChainArm(joints.clone()),
+            TwoCameras,
+            TruthTracker(joints.clone()),
+            nominal(),
+            settings,
+        )
+        .with_nominal_models([left_truth(), right_truth()]);
+        hips.run_preplan(&visible_poses(40, 31)).unwrap();
+        hips.static_fit().unwrap();
+        let b = hips.bundle_fit().unwrap();
+        assert_eq!(b.fits[0].spec.fit, fit);
+        names.push(b.fits[0].param_names.clone());
+    }
+    assert_eq!(names[1].len(), 6, "{:?}", names[1]);
+    assert!(names[0].len() > names[1].len(), "{:?}", names[0]);
 }

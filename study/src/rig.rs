@@ -10,6 +10,7 @@ use std::time::Duration;
 
 use hips::camera::CameraModel;
 use hips::chain_kinematics::ChainKinematics;
+use hips::estimate::FitOptions;
 use hips::hardware::{FiducialTracker, StereoCamera};
 use hips::hips_loop::{HipsLoop, LoopSettings, TagCentre};
 use hips::planner::{ApproachDirection, PlannerSettings};
@@ -50,8 +51,9 @@ impl StudyCameras for OracleCameras {
 impl StudyCameras for SimStereo<CameraModel> {}
 
 /// The loop settings of the protocol (`paper-study.md`): the approach of `setup` (steps,
-/// height, from above), backlash take-up as set, the paper's weights, the bundle estimator
-/// with the rigs' default corrections; `tag_centre` for a tag's pixel.
+/// height, from above), backlash take-up as set, the camera parameters of
+/// `setup.camera_fit`, the paper's weights, the bundle estimator with the rigs' default
+/// corrections; `tag_centre` for a tag's pixel.
 pub fn loop_settings(setup: &StudySetup, tag_centre: TagCentre) -> LoopSettings {
     LoopSettings {
         move_timeout: MOVE_TIMEOUT,
@@ -63,6 +65,7 @@ pub fn loop_settings(setup: &StudySetup, tag_centre: TagCentre) -> LoopSettings 
             ..PlannerSettings::default()
         },
         tag_centre,
+        fit: FitOptions::default().with_fit_set(setup.camera_fit),
         ..LoopSettings::default()
     }
 }

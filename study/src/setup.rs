@@ -1,6 +1,6 @@
 //! The study's fixed set-up (`paper-study.md`): arms, cameras, noise, approach, per variant.
 
-use hips::camera::CameraModel;
+use hips::camera::{CameraModel, FitSet};
 use hips::chain_kinematics::ChainKinematics;
 use hips::kinematics::{Branch, Chain, IkOptions, JointSign};
 use nalgebra::Vector3;
@@ -95,6 +95,8 @@ pub struct StudySetup {
     /// keeps only poses whose tool point is inside it ([`StudySetup::target_volume_m`] is the
     /// protocol's); `None` (the default): anywhere the arm reaches and the cameras see.
     pub preplan_volume_m: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// The camera parameters every fit estimates (a rig's `[hips] fit`; the protocol: all).
+    pub camera_fit: FitSet,
     /// Transition samples (the protocol: 20).
     pub transition_steps: usize,
     /// Start of the approach above the estimate (m, along −z).
@@ -165,6 +167,7 @@ impl StudySetup {
                 pitch_max_rad: std::f64::consts::FRAC_PI_2,
             },
             preplan_volume_m: None,
+            camera_fit: FitSet::All,
             transition_steps: 20,
             approach_height_m: 0.10,
             tool_pitch_rad: std::f64::consts::FRAC_PI_4,

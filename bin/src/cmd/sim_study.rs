@@ -84,6 +84,10 @@ pub struct Args {
     /// Tool-pitch window of the working-branch preplan (degrees below horizontal, MIN,MAX).
     #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [0.0, 90.0])]
     pub preplan_pitch_deg: Vec<f64>,
+    /// The camera parameters every fit estimates, as a rig's `[hips] fit`: all (the
+    /// protocol), extrinsics (pose only) or linear (pose and the linear intrinsics).
+    #[arg(long, default_value = "all")]
+    pub fit: String,
     /// Keep only preplan poses whose tool point lies in the protocol's work volume (the
     /// target grid's box and the approach height above it; no target is looked at).
     #[arg(long)]
@@ -158,6 +162,7 @@ fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
         },
         (PreplanArg::Working, w) => anyhow::bail!("--preplan-pitch-deg {w:?}: give MIN,MAX"),
     };
+    setup.camera_fit = crate::app::rig_settings::fit_set(&args.fit).context("--fit")?;
     if args.preplan_in_target_volume {
         setup.preplan_volume_m = Some(setup.target_volume_m());
     }
