@@ -52,8 +52,8 @@ impl StudyCameras for SimStereo<CameraModel> {}
 
 /// The loop settings of the protocol (`paper-study.md`): the approach of `setup` (steps,
 /// height, from above), backlash take-up as set, the camera parameters of
-/// `setup.camera_fit`, the paper's weights, the bundle estimator with the rigs' default
-/// corrections; `tag_centre` for a tag's pixel.
+/// `setup.camera_fit`, the paper's weights, the bundle estimator with the corrections of
+/// `setup.corrections`; `tag_centre` for a tag's pixel.
 pub fn loop_settings(setup: &StudySetup, tag_centre: TagCentre) -> LoopSettings {
     LoopSettings {
         move_timeout: MOVE_TIMEOUT,
@@ -66,6 +66,7 @@ pub fn loop_settings(setup: &StudySetup, tag_centre: TagCentre) -> LoopSettings 
         },
         tag_centre,
         fit: FitOptions::default().with_fit_set(setup.camera_fit),
+        corrections: setup.corrections.clone(),
         ..LoopSettings::default()
     }
 }

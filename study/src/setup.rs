@@ -2,6 +2,7 @@
 
 use hips::camera::{CameraModel, FitSet};
 use hips::chain_kinematics::ChainKinematics;
+use hips::estimate::Corrections;
 use hips::kinematics::{Branch, Chain, IkOptions, JointSign};
 use nalgebra::Vector3;
 
@@ -97,6 +98,9 @@ pub struct StudySetup {
     pub preplan_volume_m: Option<(Vector3<f64>, Vector3<f64>)>,
     /// The camera parameters every fit estimates (a rig's `[hips] fit`; the protocol: all).
     pub camera_fit: FitSet,
+    /// The kinematic corrections the bundle may estimate (a rig's `[hips] corrections`; the
+    /// rigs' default: link lengths and joint zero offsets).
+    pub corrections: Corrections,
     /// Transition samples (the protocol: 20).
     pub transition_steps: usize,
     /// Start of the approach above the estimate (m, along −z).
@@ -168,6 +172,7 @@ impl StudySetup {
             },
             preplan_volume_m: None,
             camera_fit: FitSet::All,
+            corrections: Corrections::default(),
             transition_steps: 20,
             approach_height_m: 0.10,
             tool_pitch_rad: std::f64::consts::FRAC_PI_4,

@@ -88,6 +88,11 @@ pub struct Args {
     /// protocol), extrinsics (pose only) or linear (pose and the linear intrinsics).
     #[arg(long, default_value = "all")]
     pub fit: String,
+    /// The kinematic corrections the bundle may estimate, as a rig's `[hips] corrections`:
+    /// lengths+offsets (the default), all, none, or parameter names (comma separated, e.g.
+    /// elbow.origin.x,wrist.origin.x,tip.origin.x).
+    #[arg(long, default_value = "lengths+offsets")]
+    pub corrections: String,
     /// Keep only preplan poses whose tool point lies in the protocol's work volume (the
     /// target grid's box and the approach height above it; no target is looked at).
     #[arg(long)]
@@ -163,6 +168,7 @@ fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
         (PreplanArg::Working, w) => anyhow::bail!("--preplan-pitch-deg {w:?}: give MIN,MAX"),
     };
     setup.camera_fit = crate::app::rig_settings::fit_set(&args.fit).context("--fit")?;
+    setup.corrections = args.corrections.parse().context("--corrections")?;
     if args.preplan_in_target_volume {
         setup.preplan_volume_m = Some(setup.target_volume_m());
     }
