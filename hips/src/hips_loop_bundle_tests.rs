@@ -231,6 +231,25 @@ impl FiducialTracker for TruthTracker {
     }
 }
 
+/// A loop with `settings` over the simulated chain arm, the noise-free cameras and tracker,
+/// after a 40-pose preplan and its Static fit.
+fn calibrated_chain_loop(
+    settings: LoopSettings,
+) -> HipsLoop<ChainArm, TwoCameras, TruthTracker, ChainKinematics> {
+    let joints = Rc::new(RefCell::new(vec![0.0, 0.2, 1.0, 0.3]));
+    let mut hips = HipsLoop::new(
+        ChainArm(joints.clone()),
+        TwoCameras,
+        TruthTracker(joints),
+        nominal(),
+        settings,
+    )
+    .with_nominal_models([left_truth(), right_truth()]);
+    hips.run_preplan(&visible_poses(40, 31)).unwrap();
+    hips.static_fit().unwrap();
+    hips
+}
+
 #[test]
 fn the_loop_runs_either_estimator_on_a_chain_arm() {
     let target = Vector3::new(0.52, 0.04, 0.22);
@@ -240,21 +259,10 @@ fn the_loop_runs_either_estimator_on_a_chain_arm() {
     ];
     let mut errors = Vec::new();
     for kind in [EstimatorKind::Camera, EstimatorKind::Bundle] {
-        let joints = Rc::new(RefCell::new(vec![0.0, 0.2, 1.0, 0.3]));
-        let settings = LoopSettings {
+        let mut hips = calibrated_chain_loop(LoopSettings {
             estimator: kind,
             ..LoopSettings::default()
-        };
-        let mut hips = HipsLoop::new(
-            ChainArm(joints.clone()),
-            TwoCameras,
-            TruthTracker(joints.clone()),
-            nominal(),
-            settings,
-        )
-        .with_nominal_models([left_truth(), right_truth()]);
-        hips.run_preplan(&visible_poses(40, 31)).unwrap();
-        hips.static_fit().unwrap();
+        });
         let report = hips.approach(&Target::Image(px)).unwrap();
         assert_eq!(report.estimator, kind);
         assert_eq!(report.samples, [20, 20]);
@@ -276,21 +284,10 @@ fn the_bundle_fits_the_camera_parameters_the_loop_settings_name() {
     // A rig's `[hips] fit = "extrinsics"` holds for the bundle too, not only for eq. 1.
     let mut names = Vec::new();
     for fit in [FitSet::All, FitSet::Extrinsics] {
-        let joints = Rc::new(RefCell::new(vec![0.0, 0.2, 1.0, 0.3]));
-        let settings = LoopSettings {
+        let mut hips = calibrated_chain_loop(LoopSettings {
             fit: FitOptions::default().with_fit_set(fit),
             ..LoopSettings::default()
-        };
-        let mut hips = HipsLoop::new(
-            ChainArm(joints.clone()),
-            TwoCameras,
-            TruthTracker(joints.clone()),
-            nominal(),
-            settings,
-        )
-        .with_nominal_models([left_truth(), right_truth()]);
-        hips.run_preplan(&visible_poses(40, 31)).unwrap();
-        hips.static_fit().unwrap();
+        });
         let b = hips.bundle_fit().unwrap();
         assert_eq!(b.fits[0].spec.fit, fit);
         names.push(b.fits[0].param_names.clone());
