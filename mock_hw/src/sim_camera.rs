@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::clock::SimClock;
 use crate::error::MockError;
-use crate::render::post::{blur, blur_changed};
+use crate::render::post::{blur, blur_changed_into};
 use crate::render::{Exposure, RayModel, Renderer, Scene};
 use crate::sim_arm::TruthHandle;
 
@@ -38,6 +38,16 @@ pub struct SimStereo<M: RayModel> {
     /// Per camera: the blurred static image and the renderer's static generation it was made
     /// from. Only the regions of interest change between frames, so only they are blurred anew.
     blurred_static: [Option<(u64, Vec<f64>)>; 2],
+    /// Per camera: the reflectance and blurred images of the last frame, buffers reused frame
+    /// after frame.
+    scratch: [Scratch; 2],
+}
+
+/// One camera's frame buffers.
+#[derive(Default)]
+struct Scratch {
+    reflectance: Vec<f64>,
+    blurred: Vec<f64>,
 }
 
 impl<M: RayModel> SimStereo<M> {
@@ -64,6 +74,7 @@ impl<M: RayModel> SimStereo<M> {
             fail_captures: BTreeSet::new(),
             captures: 0,
             blurred_static: [None, None],
+            scratch: Default::default(),
         }
     }
 
@@ -101,18 +112,26 @@ fn blurred<M: RayModel>(
     cache: &mut Option<(u64, Vec<f64>)>,
     sigma_px: f64,
     scene: &Scene,
-) -> Vec<f64> {
+    scratch: &mut Scratch,
+) {
     let (w, h) = renderer.model().image_size();
     let (w, h) = (w as usize, h as usize);
-    let (reflectance, rois) = renderer.render_with_rois(scene);
+    let rois = renderer.render_with_rois_into(scene, &mut scratch.reflectance);
     let generation = renderer.static_generation();
     let base = match cache.take() {
         Some((g, b)) if g == generation => b,
         _ => blur(&renderer.static_reflectance(), w, h, sigma_px),
     };
-    let out = blur_changed(&reflectance, w, h, sigma_px, &base, &rois);
+    blur_changed_into(
+        &scratch.reflectance,
+        w,
+        h,
+        sigma_px,
+        &base,
+        &rois,
+        &mut scratch.blurred,
+    );
     *cache = Some((generation, base));
-    out
 }
 
 impl<M: RayModel + Send> StereoCamera for SimStereo<M> {
@@ -135,16 +154,18 @@ impl<M: RayModel + Send> StereoCamera for SimStereo<M> {
         let sigma = self.exposure.blur_sigma_px;
         let [r0, r1] = &mut self.renderers;
         let [c0, c1] = &mut self.blurred_static;
-        let (b0, b1) = std::thread::scope(|s| {
-            let right = s.spawn(|| blurred(r1, c1, sigma, &scene));
-            let left = blurred(r0, c0, sigma, &scene);
-            (left, right.join())
-        });
-        let b1 = b1.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        let [s0, s1] = &mut self.scratch;
+        std::thread::scope(|s| {
+            let right = s.spawn(|| blurred(r1, c1, sigma, &scene, s1));
+            blurred(r0, c0, sigma, &scene, s0);
+            right.join()
+        })
+        .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
         let size = |r: &Renderer<M>| r.model().image_size();
         let ((w0, h0), (w1, h1)) = (size(&self.renderers[0]), size(&self.renderers[1]));
-        let left_image = self.exposure.sense(&b0, w0, h0, &mut self.rng);
-        let right_image = self.exposure.sense(&b1, w1, h1, &mut self.rng);
+        let [s0, s1] = &self.scratch;
+        let left_image = self.exposure.sense(&s0.blurred, w0, h0, &mut self.rng);
+        let right_image = self.exposure.sense(&s1.blurred, w1, h1, &mut self.rng);
         let left = self.frame(left_image);
         let right = self.frame(right_image);
         self.sequence += 1;

@@ -103,15 +103,33 @@ pub fn blur_changed(
     base_blurred: &[f64],
     changed: &[Roi],
 ) -> Vec<f64> {
+    let mut out = Vec::new();
+    blur_changed_into(values, w, h, sigma_px, base_blurred, changed, &mut out);
+    out
+}
+
+/// [`blur_changed`] into `out` (a buffer a camera reuses frame after frame).
+pub fn blur_changed_into(
+    values: &[f64],
+    w: usize,
+    h: usize,
+    sigma_px: f64,
+    base_blurred: &[f64],
+    changed: &[Roi],
+    out: &mut Vec<f64>,
+) {
+    out.clear();
     if sigma_px <= 0.0 || !sigma_px.is_finite() || w == 0 || h == 0 {
-        return values.to_vec();
+        out.extend_from_slice(values);
+        return;
     }
     if base_blurred.len() != w * h || values.len() != w * h {
-        return blur(values, w, h, sigma_px);
+        out.extend_from_slice(&blur(values, w, h, sigma_px));
+        return;
     }
     let k = gaussian_kernel(sigma_px);
     let r = k.len() / 2;
-    let mut out = base_blurred.to_vec();
+    out.extend_from_slice(base_blurred);
     for roi in changed {
         // Output pixels the region reaches (the block reads the rows it needs).
         let xs = (
@@ -123,10 +141,9 @@ pub fn blur_changed(
             (roi.y1 as usize + r).min(h - 1),
         );
         if xs.0 <= xs.1 && ys.0 <= ys.1 {
-            blur_block(values, w, h, &k, xs, ys, &mut out);
+            blur_block(values, w, h, &k, xs, ys, out);
         }
     }
-    out
 }
 
 impl Exposure {

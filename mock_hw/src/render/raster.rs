@@ -308,6 +308,15 @@ impl<M: RayModel> Renderer<M> {
     /// [`Self::render`], also returning the regions of interest drawn: outside them the image
     /// is [`Self::static_reflectance`].
     pub fn render_with_rois(&mut self, scene: &Scene) -> (Vec<f64>, Vec<Roi>) {
+        let mut out = Vec::new();
+        let rois = self.render_with_rois_into(scene, &mut out);
+        (out, rois)
+    }
+
+    /// [`Self::render_with_rois`] into `out` (resized to the image), so that a camera taking
+    /// frame after frame reuses one buffer: a fresh 2.4 MB image a frame cost a study a tenth
+    /// of its time in page faults.
+    pub fn render_with_rois_into(&mut self, scene: &Scene, out: &mut Vec<f64>) -> Vec<Roi> {
         let (w, h) = self.model.image_size();
         let rois = self.rois(scene);
         if self.rays_background != scene.background {
@@ -320,11 +329,20 @@ impl<M: RayModel> Renderer<M> {
         }
         // The static image everywhere, then the regions of interest drawn over it.
         let n = (w * h) as usize;
-        let mut out = match (self.settings.outside, &self.static_image) {
-            (Outside::SingleSample, Some(s)) if s.values.len() == n => s.values.clone(),
-            (Outside::SingleSample, _) => vec![scene.sky; n],
-            (Outside::Flat(v), _) => vec![v; n],
-        };
+        match (self.settings.outside, &self.static_image) {
+            (Outside::SingleSample, Some(s)) if s.values.len() == n => {
+                out.clear();
+                out.extend_from_slice(&s.values);
+            }
+            (Outside::SingleSample, _) => {
+                out.clear();
+                out.resize(n, scene.sky);
+            }
+            (Outside::Flat(v), _) => {
+                out.clear();
+                out.resize(n, v);
+            }
+        }
         for (k, roi) in rois.iter().enumerate() {
             for y in roi.y0..=roi.y1.min(h.saturating_sub(1)) {
                 for x in roi.x0..=roi.x1.min(w.saturating_sub(1)) {
@@ -336,7 +354,7 @@ impl<M: RayModel> Renderer<M> {
                 }
             }
         }
-        (out, rois)
+        rois
     }
 }
 
