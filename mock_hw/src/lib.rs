@@ -11,6 +11,7 @@ pub mod oracle;
 pub mod oracle_camera;
 pub mod paper_arm;
 pub mod paper_cameras;
+mod pty;
 pub mod render;
 pub mod servo_emu;
 pub mod sim_arm;

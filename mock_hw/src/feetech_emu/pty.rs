@@ -3,22 +3,16 @@
 //! opens the pty's slave side and exchanges the bytes a real bus carries.
 
 use std::fs::File;
-use std::io::{ErrorKind, Read, Write};
-use std::os::fd::{AsFd, OwnedFd};
+use std::os::fd::OwnedFd;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex, MutexGuard};
-use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
-
-use nix::fcntl::{fcntl, FcntlArg, OFlag};
-use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
-use nix::sys::termios::{cfmakeraw, tcgetattr, tcsetattr, SetArg};
+use std::time::Duration;
 
 use super::bus::FeetechBus;
 use super::codec::RequestDecoder;
 use super::table::{at, FeetechModel};
-use crate::servo_emu::pty::make_link;
+use crate::pty::{make_link, open_line, read_some, stopping, write_all, Served};
 use crate::servo_emu::{ClockMode, Fault};
 use crate::MockError;
 
@@ -71,10 +65,8 @@ impl FeetechEmulatorConfig {
 /// A running Feetech emulator. Dropping it stops the thread and removes the symlink.
 pub struct FeetechEmulator {
     bus: Arc<Mutex<FeetechBus>>,
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
+    served: Served,
     pty_path: PathBuf,
-    link: Option<PathBuf>,
     _slave: OwnedFd,
 }
 
@@ -82,15 +74,8 @@ impl std::fmt::Debug for FeetechEmulator {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("FeetechEmulator")
             .field("pty_path", &self.pty_path)
-            .field("link", &self.link)
+            .field("link", &self.served.link())
             .finish_non_exhaustive()
-    }
-}
-
-fn pty_err(what: &'static str) -> impl FnOnce(nix::Error) -> MockError {
-    move |e| MockError::Pty {
-        what,
-        source: e.into(),
     }
 }
 
@@ -129,40 +114,22 @@ impl FeetechEmulator {
             s.poke(at::RETURN_DELAY, u16::from(config.return_delay_code), false);
             s.set_backlash(config.backlash_counts);
         }
-        let pty = nix::pty::openpty(None, None).map_err(pty_err("openpty"))?;
-        let mut tio = tcgetattr(pty.slave.as_fd()).map_err(pty_err("tcgetattr"))?;
-        cfmakeraw(&mut tio);
-        tcsetattr(pty.slave.as_fd(), SetArg::TCSANOW, &tio).map_err(pty_err("tcsetattr"))?;
-        let pty_path = nix::unistd::ttyname(pty.slave.as_fd()).map_err(pty_err("ttyname"))?;
-        let flags = fcntl(&pty.master, FcntlArg::F_GETFL).map_err(pty_err("fcntl"))?;
-        fcntl(
-            &pty.master,
-            FcntlArg::F_SETFL(OFlag::from_bits_retain(flags) | OFlag::O_NONBLOCK),
-        )
-        .map_err(pty_err("fcntl"))?;
+        let line = open_line()?;
         if let Some(link) = &config.link {
-            make_link(link, &pty_path)?;
+            make_link(link, &line.path)?;
         }
         let bus = Arc::new(Mutex::new(bus));
-        let stop = Arc::new(AtomicBool::new(false));
-        let master = File::from(pty.master);
-        let thread = {
-            let (bus, stop) = (Arc::clone(&bus), Arc::clone(&stop));
-            std::thread::Builder::new()
-                .name("feetech-emulator".into())
-                .spawn(move || serve(master, bus, stop))
-                .map_err(|e| MockError::Pty {
-                    what: "spawn",
-                    source: e,
-                })?
+        let served = {
+            let (bus, master) = (Arc::clone(&bus), line.master);
+            Served::spawn("feetech-emulator", config.link, move |stop| {
+                serve(master, bus, stop)
+            })?
         };
         Ok(Self {
             bus,
-            stop,
-            thread: Some(thread),
-            pty_path,
-            link: config.link,
-            _slave: pty.slave,
+            served,
+            pty_path: line.path,
+            _slave: line.slave,
         })
     }
 
@@ -173,7 +140,7 @@ impl FeetechEmulator {
 
     /// The path a client should open: the symlink if one was made, else the pty.
     pub fn port(&self) -> &Path {
-        self.link.as_deref().unwrap_or(&self.pty_path)
+        self.served.link().unwrap_or(&self.pty_path)
     }
 
     /// Lock the line to inspect or change servos (keep it short: the server waits).
@@ -192,15 +159,7 @@ impl FeetechEmulator {
     }
 
     fn shutdown(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-        if let Some(link) = &self.link {
-            if std::fs::symlink_metadata(link).is_ok_and(|m| m.file_type().is_symlink()) {
-                let _ = std::fs::remove_file(link);
-            }
-        }
+        self.served.shutdown();
     }
 }
 
@@ -213,30 +172,10 @@ impl Drop for FeetechEmulator {
 fn serve(mut master: File, bus: Arc<Mutex<FeetechBus>>, stop: Arc<AtomicBool>) {
     let mut decoder = RequestDecoder::new();
     let mut buf = [0u8; 4096];
-    while !stop.load(Ordering::SeqCst) {
-        let readable = {
-            let mut fds = [PollFd::new(master.as_fd(), PollFlags::POLLIN)];
-            match poll(&mut fds, PollTimeout::from(20u8)) {
-                Ok(n) if n > 0 => fds[0]
-                    .revents()
-                    .is_some_and(|r| r.contains(PollFlags::POLLIN)),
-                _ => false,
-            }
-        };
-        if !readable {
+    while !stopping(&stop) {
+        let Some(n) = read_some(&mut master, &mut buf, "feetech emulator") else {
             lock(&bus).catch_up();
             continue;
-        }
-        let n = match master.read(&mut buf) {
-            Ok(n) => n,
-            Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => {
-                continue
-            }
-            Err(e) => {
-                tracing::debug!("feetech emulator: read from pty master failed: {e}");
-                std::thread::sleep(Duration::from_millis(5));
-                continue;
-            }
         };
         decoder.feed(&buf[..n]);
         while let Some(packet) = decoder.next_request() {
@@ -247,21 +186,6 @@ fn serve(mut master: File, bus: Arc<Mutex<FeetechBus>>, stop: Arc<AtomicBool>) {
                 }
                 write_all(&mut master, &r.bytes);
             }
-        }
-    }
-}
-
-/// Write with a bounded wait: if nobody reads, replies are lost as on a real line.
-fn write_all(master: &mut File, mut bytes: &[u8]) {
-    let deadline = Instant::now() + Duration::from_millis(100);
-    while !bytes.is_empty() && Instant::now() < deadline {
-        match master.write(bytes) {
-            Ok(n) => bytes = &bytes[n..],
-            Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => {
-                let mut fds = [PollFd::new(master.as_fd(), PollFlags::POLLOUT)];
-                let _ = poll(&mut fds, PollTimeout::from(5u8));
-            }
-            Err(_) => return,
         }
     }
 }

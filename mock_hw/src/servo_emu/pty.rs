@@ -3,17 +3,11 @@
 //! carries; a thread on the master side answers until stopped.
 
 use std::fs::File;
-use std::io::{ErrorKind, Read, Write};
-use std::os::fd::{AsFd, OwnedFd};
+use std::os::fd::OwnedFd;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex, MutexGuard};
-use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
-
-use nix::fcntl::{fcntl, FcntlArg, OFlag};
-use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
-use nix::sys::termios::{cfmakeraw, tcgetattr, tcsetattr, SetArg};
+use std::time::Duration;
 
 use super::bus::ServoBus;
 use super::clock::ClockMode;
@@ -21,6 +15,7 @@ use super::control_table::ServoModel;
 use super::faults::Fault;
 use super::packet::Decoder;
 use super::servo::PresentHook;
+use crate::pty::{make_link, open_line, read_some, stopping, write_all, Served};
 use crate::MockError;
 
 /// How to build and serve an emulated bus.
@@ -79,10 +74,8 @@ pub fn code_of_baud(baud: u32) -> Option<u8> {
 /// A running emulator. Dropping it stops the thread and removes the symlink.
 pub struct ServoEmulator {
     bus: Arc<Mutex<ServoBus>>,
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
+    served: Served,
     pty_path: PathBuf,
-    link: Option<PathBuf>,
     // Held open so the master never sees a hang-up while no client is connected.
     _slave: OwnedFd,
 }
@@ -91,15 +84,8 @@ impl std::fmt::Debug for ServoEmulator {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ServoEmulator")
             .field("pty_path", &self.pty_path)
-            .field("link", &self.link)
+            .field("link", &self.served.link())
             .finish_non_exhaustive()
-    }
-}
-
-fn pty_err(what: &'static str) -> impl FnOnce(nix::Error) -> MockError {
-    move |e| MockError::Pty {
-        what,
-        source: e.into(),
     }
 }
 
@@ -129,45 +115,27 @@ impl ServoEmulator {
                 s.set_register(9, 1, i64::from(config.return_delay_code));
             }
         }
-        let pty = nix::pty::openpty(None, None).map_err(pty_err("openpty"))?;
-        let mut tio = tcgetattr(pty.slave.as_fd()).map_err(pty_err("tcgetattr"))?;
-        cfmakeraw(&mut tio);
-        tcsetattr(pty.slave.as_fd(), SetArg::TCSANOW, &tio).map_err(pty_err("tcsetattr"))?;
-        let pty_path = nix::unistd::ttyname(pty.slave.as_fd()).map_err(pty_err("ttyname"))?;
-        let flags = fcntl(&pty.master, FcntlArg::F_GETFL).map_err(pty_err("fcntl"))?;
-        fcntl(
-            &pty.master,
-            FcntlArg::F_SETFL(OFlag::from_bits_retain(flags) | OFlag::O_NONBLOCK),
-        )
-        .map_err(pty_err("fcntl"))?;
+        let line = open_line()?;
         if let Some(link) = &config.link {
-            make_link(link, &pty_path)?;
+            make_link(link, &line.path)?;
         }
         let bus = Arc::new(Mutex::new(bus));
-        let stop = Arc::new(AtomicBool::new(false));
-        let master = File::from(pty.master);
-        let line = pty.slave.try_clone().map_err(|e| MockError::Pty {
+        let slave = line.slave.try_clone().map_err(|e| MockError::Pty {
             what: "dup",
             source: e,
         })?;
-        let thread = {
-            let (bus, stop) = (Arc::clone(&bus), Arc::clone(&stop));
+        let served = {
+            let (bus, master) = (Arc::clone(&bus), line.master);
             let honour = config.honour_return_delay;
-            std::thread::Builder::new()
-                .name("servo-emulator".into())
-                .spawn(move || serve(master, line, bus, stop, honour))
-                .map_err(|e| MockError::Pty {
-                    what: "spawn",
-                    source: e,
-                })?
+            Served::spawn("servo-emulator", config.link, move |stop| {
+                serve(master, slave, bus, stop, honour)
+            })?
         };
         Ok(Self {
             bus,
-            stop,
-            thread: Some(thread),
-            pty_path,
-            link: config.link,
-            _slave: pty.slave,
+            served,
+            pty_path: line.path,
+            _slave: line.slave,
         })
     }
 
@@ -178,7 +146,7 @@ impl ServoEmulator {
 
     /// The path a driver should open: the symlink if one was made, else the pty.
     pub fn port(&self) -> &Path {
-        self.link.as_deref().unwrap_or(&self.pty_path)
+        self.served.link().unwrap_or(&self.pty_path)
     }
 
     /// Lock the bus to inspect or change servos (keep the lock short: the server waits).
@@ -241,15 +209,7 @@ impl ServoEmulator {
     }
 
     fn shutdown(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-        if let Some(link) = &self.link {
-            if std::fs::symlink_metadata(link).is_ok_and(|m| m.file_type().is_symlink()) {
-                let _ = std::fs::remove_file(link);
-            }
-        }
+        self.served.shutdown();
     }
 }
 
@@ -257,31 +217,6 @@ impl Drop for ServoEmulator {
     fn drop(&mut self) {
         self.shutdown();
     }
-}
-
-pub(crate) fn make_link(link: &Path, target: &Path) -> Result<(), MockError> {
-    match std::fs::symlink_metadata(link) {
-        Ok(m) if m.file_type().is_symlink() => {
-            std::fs::remove_file(link).map_err(|e| MockError::Link {
-                path: link.to_path_buf(),
-                source: e,
-            })?;
-        }
-        Ok(_) => {
-            return Err(MockError::Link {
-                path: link.to_path_buf(),
-                source: std::io::Error::new(
-                    ErrorKind::AlreadyExists,
-                    "exists and is not a symlink; not replacing it",
-                ),
-            })
-        }
-        Err(_) => {}
-    }
-    std::os::unix::fs::symlink(target, link).map_err(|e| MockError::Link {
-        path: link.to_path_buf(),
-        source: e,
-    })
 }
 
 fn lock(bus: &Mutex<ServoBus>) -> MutexGuard<'_, ServoBus> {
@@ -319,30 +254,10 @@ fn serve(
 ) {
     let mut decoder = Decoder::new();
     let mut buf = [0u8; 4096];
-    while !stop.load(Ordering::SeqCst) {
-        let readable = {
-            let mut fds = [PollFd::new(master.as_fd(), PollFlags::POLLIN)];
-            match poll(&mut fds, PollTimeout::from(20u8)) {
-                Ok(n) if n > 0 => fds[0]
-                    .revents()
-                    .is_some_and(|r| r.contains(PollFlags::POLLIN)),
-                _ => false,
-            }
-        };
-        if !readable {
+    while !stopping(&stop) {
+        let Some(n) = read_some(&mut master, &mut buf, "servo emulator") else {
             lock(&bus).catch_up();
             continue;
-        }
-        let n = match master.read(&mut buf) {
-            Ok(n) => n,
-            Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => {
-                continue
-            }
-            Err(e) => {
-                tracing::debug!("servo emulator: read from pty master failed: {e}");
-                std::thread::sleep(Duration::from_millis(5));
-                continue;
-            }
         };
         decoder.push(&buf[..n]);
         let baud = line_baud(&line);
@@ -358,21 +273,6 @@ fn serve(
                 }
                 write_all(&mut master, &r.bytes);
             }
-        }
-    }
-}
-
-/// Write with a bounded wait: if nobody reads the bus, replies are lost as on a real line.
-fn write_all(master: &mut File, mut bytes: &[u8]) {
-    let deadline = Instant::now() + Duration::from_millis(100);
-    while !bytes.is_empty() && Instant::now() < deadline {
-        match master.write(bytes) {
-            Ok(n) => bytes = &bytes[n..],
-            Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => {
-                let mut fds = [PollFd::new(master.as_fd(), PollFlags::POLLOUT)];
-                let _ = poll(&mut fds, PollTimeout::from(5u8));
-            }
-            Err(_) => return,
         }
     }
 }
