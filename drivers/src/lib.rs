@@ -5,6 +5,6 @@ pub mod dynamixel;
 pub mod error;
 pub mod feetech;
 mod goal;
-mod stop_grace;
+mod stop;
 
 pub use error::DriverError;

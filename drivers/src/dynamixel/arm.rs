@@ -410,7 +410,7 @@ impl DynamixelArm {
         // A torque-off asked for (a second signal) wins over holding: the command may be
         // closing the arm while the signal handler waits for a driver to turn torque off.
         let token = self.stop_token();
-        if crate::stop_grace::closing_level(&token) == StopLevel::TorqueOff {
+        if crate::stop::closing_level(&token) == StopLevel::TorqueOff {
             let r = keeper::torque_off(&mut self.bus(), &self.ids());
             token.confirm_torque_off();
             return r;
@@ -443,31 +443,25 @@ impl DynamixelArm {
         first_err.map_or(Ok(()), Err)
     }
 
-    /// Act on a stop request now: hold, or turn torque off (and confirm it on the token).
-    /// Returns the error a move reports.
+    /// Act on a stop request now ([`crate::stop::stop_now`]). Returns the error a move
+    /// reports.
     pub(super) fn stop_now(&mut self, token: &StopToken) -> DriverError {
+        crate::stop::stop_now(self, token)
+    }
+}
+
+impl crate::stop::Stoppable for DynamixelArm {
+    fn torque_off_all(&mut self) -> Result<(), DriverError> {
         let ids = self.ids();
-        let after = if token.level() == StopLevel::TorqueOff {
-            let r = keeper::torque_off(&mut self.bus(), &ids);
-            token.confirm_torque_off();
-            if let Err(e) = r {
-                return e;
-            }
-            "torque turned off"
-        } else {
-            if let Err(e) = self.hold() {
-                return e;
-            }
-            "holding where it is"
-        };
-        let joints_deg = self
-            .read_state()
-            .map(|s| s.iter().map(|j| j.position.to_degrees()).collect())
-            .unwrap_or_default();
-        DriverError::Stopped {
-            joints_deg,
-            after: after.into(),
-        }
+        keeper::torque_off(&mut self.bus(), &ids)
+    }
+
+    fn hold_all(&mut self) -> Result<(), DriverError> {
+        self.hold()
+    }
+
+    fn positions_rad(&mut self) -> Result<Vec<f64>, DriverError> {
+        Ok(self.read_state()?.iter().map(|j| j.position).collect())
     }
 }
 

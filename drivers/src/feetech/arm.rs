@@ -461,7 +461,7 @@ impl FeetechArm {
     /// A torque-off asked for on the stop token (a second signal) wins: the command may be
     /// closing the arm while the signal handler waits for a driver to turn torque off.
     fn release_safe_joints(&mut self) -> Result<(), DriverError> {
-        if crate::stop_grace::closing_level(&self.stop) == StopLevel::TorqueOff {
+        if crate::stop::closing_level(&self.stop) == StopLevel::TorqueOff {
             let r = self.all_torque_off();
             self.stop.confirm_torque_off();
             return r;
@@ -497,6 +497,20 @@ impl FeetechArm {
         self.stop_keeper();
         self.shut_down = true;
         self.release_safe_joints()
+    }
+}
+
+impl crate::stop::Stoppable for FeetechArm {
+    fn torque_off_all(&mut self) -> Result<(), DriverError> {
+        self.all_torque_off()
+    }
+
+    fn hold_all(&mut self) -> Result<(), DriverError> {
+        self.hold()
+    }
+
+    fn positions_rad(&mut self) -> Result<Vec<f64>, DriverError> {
+        Ok(self.read_state()?.iter().map(|j| j.position).collect())
     }
 }
 

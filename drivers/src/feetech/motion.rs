@@ -5,8 +5,6 @@
 
 use std::time::{Duration, Instant};
 
-use hips::hardware::StopLevel;
-
 use super::arm::FeetechArm;
 use super::registers as reg;
 use crate::dynamixel::FaultAction;
@@ -41,31 +39,11 @@ impl FeetechArm {
         first_err.map_or(Ok(()), Err)
     }
 
-    /// Act on a stop request now: hold, or turn torque off (and confirm it on the token).
-    /// Returns the error a move reports.
+    /// Act on a stop request now ([`crate::stop::stop_now`]). Returns the error a move
+    /// reports.
     pub(super) fn stop_now(&mut self) -> DriverError {
         let token = self.stop.clone();
-        let after = if token.level() == StopLevel::TorqueOff {
-            let r = self.all_torque_off();
-            token.confirm_torque_off();
-            if let Err(e) = r {
-                return e;
-            }
-            "torque turned off"
-        } else {
-            if let Err(e) = self.hold() {
-                return e;
-            }
-            "holding where it is"
-        };
-        let joints_deg = self
-            .read_state()
-            .map(|s| s.iter().map(|j| j.position.to_degrees()).collect())
-            .unwrap_or_default();
-        DriverError::Stopped {
-            joints_deg,
-            after: after.into(),
-        }
+        crate::stop::stop_now(self, &token)
     }
 
     pub(super) fn wait_arrival(
