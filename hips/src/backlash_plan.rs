@@ -380,7 +380,7 @@ const MOVE_COST_RAD: f64 = 0.05;
 
 /// The shortest chain of straight moves from `from` to `to` through `nodes` (rad) where every
 /// move passes `path_ok`, by the sum of the moves' largest joint differences and
-/// [`MOVE_COST_RAD`] each (Dijkstra, the moves checked only as the search reaches them): the poses between, `Some(empty)` when the
+/// `MOVE_COST_RAD` each (Dijkstra, the moves checked only as the search reaches them): the poses between, `Some(empty)` when the
 /// straight move is safe, `None` when no chain of moves is.
 pub fn route(
     from: &[f64],

@@ -31,7 +31,7 @@ pub struct ObservationEvent<'a> {
     pub goal_rad: &'a [f64],
     /// What was observed there (joints read back, pixels).
     pub observation: &'a Observation,
-    /// The cameras' locked focus `[left, right]` at this stop ([`StereoCamera::focus`]).
+    /// The cameras' locked focus `[left, right]` at this stop ([`crate::hardware::StereoCamera::focus`]).
     pub focus: [Option<i64>; 2],
 }
 
@@ -41,7 +41,7 @@ pub type ObserverError = Box<dyn std::error::Error + Send + Sync + 'static>;
 
 /// A callback told about every preplan and transition observation as soon as it is made
 /// (e.g. to append it to a flushed dataset). An error stops the loop with
-/// [`HipsError::Hardware`] naming the stop.
+/// [`crate::HipsError::Hardware`] naming the stop.
 pub type Observer =
     Box<dyn FnMut(&ObservationEvent<'_>) -> std::result::Result<(), ObserverError> + Send>;
 

@@ -59,9 +59,9 @@ pub struct LoopSettings {
     pub tool_axis: Option<Vector3<f64>>,
     /// Where a tag's pixel comes from.
     pub tag_centre: TagCentre,
-    /// The estimator of [`HipsLoop::approach`].
+    /// The estimator of [`crate::hips_loop::HipsLoop::approach`].
     pub estimator: EstimatorKind,
-    /// The kinematic corrections [`HipsLoop::bundle_fit`] and the bundle estimator may
+    /// The kinematic corrections [`crate::hips_loop::HipsLoop::bundle_fit`] and the bundle estimator may
     /// estimate (those the data cannot carry are dropped by the rank test).
     pub corrections: Corrections,
     /// Whether the bundle estimator shifts its models by the local bias of the transition

@@ -10,11 +10,11 @@
 //!
 //! Stopping (see [`hips::hardware::Arm`]): the move loop checks the arm's [`StopToken`] at
 //! every poll (`poll_interval` ≤ 50 ms) and holds or turns torque off; a keeper thread
-//! ([`super::keeper`]) feeds Bus Watchdog (98) and acts on the token while no move runs. A
+//! (`dynamixel::keeper`) feeds Bus Watchdog (98) and acts on the token while no move runs. A
 //! move that times out or overloads leaves the arm as [`ArmConfig::on_fault`] says. Dropping
 //! the arm holds every joint, disarms the watchdog and turns torque off where the config says
-//! that is safe. Connect and reconfiguration are in [`super::setup`], the move loop in
-//! [`super::motion`].
+//! that is safe. Connect and reconfiguration are in `dynamixel::setup`, the move loop in
+//! `dynamixel::motion`.
 
 use std::fmt;
 use std::sync::{Arc, Mutex, MutexGuard};

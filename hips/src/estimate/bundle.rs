@@ -1,6 +1,6 @@
 //! Beyond the paper: a joint ("bundle") fit of kinematic corrections (link translations,
 //! joint zero offsets) together with both cameras' models, from stereo observations of the
-//! end-effector fiducial. Kept separate from [`crate::estimate::static_fit`] so the methods can
+//! end-effector fiducial. Kept separate from [`crate::estimate::static_fit()`] so the methods can
 //! be compared on the same data.
 //!
 //! Residual of camera k at observation i: π_k(P(q_i; δ); x_k) − q_ik (px), with P the
