@@ -8,14 +8,13 @@
 use hips::camera::CameraModel;
 use hips::chain_kinematics::ChainKinematics;
 use hips::estimate::{EstimatorKind, LocalCorrection, TransitionWeights, WeightPolicy};
-use hips::hardware::FiducialTracker;
-use hips::hips_loop::ApproachReport;
+use hips::hardware::{Arm, FiducialTracker, StereoCamera};
+use hips::hips_loop::{ApproachReport, HipsLoop};
 use hips::target::Target;
 use hips::target_move::{execute_target_move, plan_target_move, MoveMode};
 
 use crate::error::StudyError;
 use crate::preplan::StereoPx;
-use crate::rig::{StudyCameras, StudyLoop};
 
 /// One positioning method. JSON names: `standard`, `static` (what `hips calibrate` + `hips
 /// move --static` do on a rig), `static_paper` (eq. 1), `online` (what `hips move` does on a
@@ -90,10 +89,12 @@ impl Method {
     }
 
     /// Run the method on the target whose cue pixels are `cue_px` (the noise-free truth
-    /// projection), from `calibrations`; the arm ends where the method put the tool.
-    pub fn run<C: StudyCameras, T: FiducialTracker>(
+    /// projection), from `calibrations`, on any HIPS loop over a chain (the protocol's
+    /// simulated rig, or a mock rig's own loop, `hips sim-study --rig`); the arm ends where the
+    /// method put the tool.
+    pub fn run<A: Arm, C: StereoCamera, T: FiducialTracker>(
         &self,
-        l: &mut StudyLoop<C, T>,
+        l: &mut HipsLoop<A, C, T, ChainKinematics>,
         calibrations: &Calibrations,
         cue_px: &StereoPx,
     ) -> Result<MethodRun, StudyError> {

@@ -18,22 +18,24 @@
 //!    kinematic corrections), then `static` and `online`: per target what `hips move --static`
 //!    and `hips move` do from that calibration, with the rig's estimator and weight policy.
 //!
-//! Every method places the same targets (the demo's work-volume grid, [`chosen_targets`]) from
-//! the same preplan; [`RigLoop::restore_calibration`] starts each placement from the
-//! calibration. A placement that fails is scored where the tool ended up and listed with its
-//! reason. Errors are the truth tool point's distance to the truth target (mm).
+//! Each method is the paper study's own definition, [`hips_study::Method::run`] (a calibration
+//! set on the loop, then `hips::target_move`'s Static placement or `HipsLoop::approach`), here
+//! on the rig's loop: `static` / `online` are `Method::Static` / `Method::Online` with the bundle
+//! estimator, `static_paper` / the rig's weights with the camera estimator. Every method places
+//! the same targets (the demo's work-volume grid, [`chosen_targets`]) from the same preplan,
+//! each from its calibration. A placement that fails is scored where the tool ended up and
+//! listed with its reason. Errors are the truth tool point's distance to the truth target (mm).
 
 use anyhow::{bail, Context, Result};
 use hips::estimate::EstimatorKind;
 use hips_study::run::{PreplanSummary, StudyTarget};
-use hips_study::{ErrorStats, MethodOutcome, StudyReport};
+use hips_study::{Calibrations, ErrorStats, Method, MethodOutcome, StudyReport};
 use nalgebra::Vector3;
 
 use super::demo_targets::{chosen_targets, is_paper_arm, start_pose_rad, CuedTarget, TargetChoice};
 use super::hardware::{open_rig, MockTruth, OpenOptions, RigLoop};
 use super::plan::mock_preplan;
-use super::rig_settings::weight_policy;
-use super::session::{online_placement, place, retrace_preplan, rig_calibration_fit};
+use super::session::{go_home, retrace_preplan, rig_calibration_fit};
 use crate::rig::{ArmDriver, CameraDriver, LoadedRig};
 
 /// How a rig study runs, beyond the rig file.
@@ -95,29 +97,47 @@ impl Scores {
     }
 }
 
-/// Per target, from the calibration: the Static placement, then the On-Line approach, with
-/// the loop's present estimator settings.
+/// `method` ([`hips_study::Method::run`], the paper study's own definition) on the target cued
+/// at `cue` from `calibrations`, through `home` first when given; the truth tool error (mm) and
+/// the approach samples missed.
+fn run_method(
+    l: &mut RigLoop,
+    truth: &MockTruth,
+    method: &Method,
+    calibrations: &Calibrations,
+    (target, cue): &CuedTarget,
+    home: Option<&[f64]>,
+) -> Result<(f64, usize)> {
+    if let Some(h) = home {
+        go_home(l, h)?;
+    }
+    let run = method.run(l, calibrations, cue)?;
+    Ok((
+        (truth.tool_position()? - target).norm() * 1000.0,
+        run.missed,
+    ))
+}
+
+/// Per target, from `calibrations`: `placement` (a Static method), then `approach` (an
+/// On-Line one).
 fn static_then_online(
     l: &mut RigLoop,
     truth: &MockTruth,
+    (placement, approach): (&Method, &Method),
+    calibrations: &Calibrations,
     targets: &[CuedTarget],
     indices: &[usize],
     home: Option<&[f64]>,
 ) -> Result<(Scores, Scores)> {
     let (mut fixed, mut online) = (Scores::default(), Scores::default());
-    for ((target, cue), &i) in targets.iter().zip(indices) {
-        l.restore_calibration();
-        let placed = place(l, truth, cue, target, home).map(|(e, _)| e);
-        fixed.add(placed, truth, target, i)?;
-        let approached = online_placement(l, truth, cue, target, None).map(|(e, report)| {
-            online.missed_samples += report
-                .steps
-                .iter()
-                .filter(|s| !s.sampled.iter().all(|x| *x))
-                .count();
+    for (cued, &i) in targets.iter().zip(indices) {
+        let placed = run_method(l, truth, placement, calibrations, cued, home).map(|(e, _)| e);
+        fixed.add(placed, truth, &cued.0, i)?;
+        let approached = run_method(l, truth, approach, calibrations, cued, None).map(|(e, m)| {
+            online.missed_samples += m;
             e
         });
-        online.add(approached, truth, target, i)?;
+        online.add(approached, truth, &cued.0, i)?;
     }
     Ok((fixed, online))
 }
@@ -157,10 +177,20 @@ pub fn run_rig_study(
     // one far pose to the next can dip below the table, which the guard refuses).
     let home = (!is_paper_arm(rig)).then_some(start.as_slice());
 
+    let nominal = l
+        .models()
+        .cloned()
+        .context("a mock rig without nominal camera models")?;
+    let mut calibrations = Calibrations {
+        static_models: nominal.clone(),
+        nominal,
+        bundle: None,
+    };
     let mut standard = Scores::default();
-    for ((target, cue), &i) in targets.iter().zip(&indices) {
-        let placed = place(&mut l, &truth, cue, target, home).map(|(e, _)| e);
-        standard.add(placed, &truth, target, i)?;
+    for (cued, &i) in targets.iter().zip(&indices) {
+        let placed = run_method(&mut l, &truth, &Method::Standard, &calibrations, cued, home)
+            .map(|(e, _)| e);
+        standard.add(placed, &truth, &cued.0, i)?;
     }
 
     let preplan = l.run_preplan(&poses).context("the preplan")?;
@@ -172,19 +202,46 @@ pub fn run_rig_study(
         .iter()
         .filter(|o| o.pixels.iter().all(Option::is_some))
         .count();
+    calibrations.static_models = [fits[0].model.clone(), fits[1].model.clone()];
 
     // The paper's methods: eq. 1 and eq. 2 with W_j = j, the nominal IK.
-    let rig_estimator = (l.settings.estimator, l.settings.policy);
-    l.settings.estimator = EstimatorKind::Camera;
-    l.settings.policy = weight_policy("linear")?;
-    let (static_paper, online_paper) = static_then_online(&mut l, &truth, &targets, &indices, home)
-        .context("the paper's methods")?;
+    let (static_paper, online_paper) = static_then_online(
+        &mut l,
+        &truth,
+        (&Method::StaticPaper, &Method::OnlinePaper),
+        &calibrations,
+        &targets,
+        &indices,
+        home,
+    )
+    .context("the paper's methods")?;
 
-    // What the rig calibrates and moves with.
-    (l.settings.estimator, l.settings.policy) = rig_estimator;
+    // What the rig calibrates and moves with: with the bundle estimator the bundle fit's
+    // models and corrected chain (a failed bundle fit leaves eq. 1, as `hips calibrate` does).
     rig_calibration_fit(&mut l, &fits, None);
-    let (fixed, online) = static_then_online(&mut l, &truth, &targets, &indices, home)
-        .context("the rig's methods")?;
+    calibrations.bundle = l
+        .bundle()
+        .and(l.models().cloned())
+        .zip(l.corrected_kinematics().cloned());
+    let rig_methods = match (l.settings.estimator, &calibrations.bundle) {
+        (EstimatorKind::Bundle, Some(_)) => (Method::Static, Method::Online),
+        _ => (
+            Method::StaticPaper,
+            Method::OnlineWeighted {
+                transition: l.settings.policy.transition,
+            },
+        ),
+    };
+    let (fixed, online) = static_then_online(
+        &mut l,
+        &truth,
+        (&rig_methods.0, &rig_methods.1),
+        &calibrations,
+        &targets,
+        &indices,
+        home,
+    )
+    .context("the rig's methods")?;
 
     // In the order of the paper study's table.
     let methods = vec![

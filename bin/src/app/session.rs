@@ -156,6 +156,20 @@ fn scoring_observer(
     })
 }
 
+/// Back to `home` (rad) by the planner's moves. A table-top arm goes through its start pose
+/// between placements: a straight joint path from a far pose (the preplan's last) to the target
+/// can dip below the table, which the guard refuses.
+pub fn go_home(l: &mut RigLoop, home: &[f64]) -> Result<()> {
+    let current = l.arm.read_joints()?;
+    let lower = l.kinematics.lower_limits_rad();
+    for step in l.settings.planner.moves(&current, home, lower.as_deref())? {
+        l.arm
+            .move_to(&step, l.settings.move_timeout)
+            .context("moving back to the start pose")?;
+    }
+    Ok(())
+}
+
 /// Place the tool on `target` the way `hips move --static` does ([`plan_target_move`] and
 /// [`execute_target_move`] in [`MoveMode::Static`]): triangulate the cue with the loop's present
 /// models, solve the IK of its active kinematics (corrected after a bundle fit, else nominal),
@@ -169,15 +183,7 @@ pub fn place(
     home: Option<&[f64]>,
 ) -> Result<(f64, MoveReport)> {
     if let Some(h) = home {
-        // A table-top arm goes through its start pose: a straight joint path from a far pose
-        // (the preplan's last) to the target can dip below the table, which the guard refuses.
-        let current = l.arm.read_joints()?;
-        let lower = l.kinematics.lower_limits_rad();
-        for step in l.settings.planner.moves(&current, h, lower.as_deref())? {
-            l.arm
-                .move_to(&step, l.settings.move_timeout)
-                .context("moving back to the start pose")?;
-        }
+        go_home(l, h)?;
     }
     let target_px = Target::Image(*cue);
     let plan = plan_target_move(l, &target_px, MoveMode::Static)?;
