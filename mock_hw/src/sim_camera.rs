@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::clock::SimClock;
 use crate::error::MockError;
-use crate::render::post::{blur, blur_changed_into};
+use crate::render::post::{blur, blur_changed};
 use crate::render::{Exposure, RayModel, Renderer, Scene};
 use crate::sim_arm::TruthHandle;
 
@@ -116,13 +116,13 @@ fn blurred<M: RayModel>(
 ) {
     let (w, h) = renderer.model().image_size();
     let (w, h) = (w as usize, h as usize);
-    let rois = renderer.render_with_rois_into(scene, &mut scratch.reflectance);
+    let rois = renderer.render_with_rois(scene, &mut scratch.reflectance);
     let generation = renderer.static_generation();
     let base = match cache.take() {
         Some((g, b)) if g == generation => b,
         _ => blur(&renderer.static_reflectance(), w, h, sigma_px),
     };
-    blur_changed_into(
+    blur_changed(
         &scratch.reflectance,
         w,
         h,

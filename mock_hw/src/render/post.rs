@@ -94,22 +94,9 @@ fn blur_block(
 /// [`blur`] of `values` where they differ from an image whose blur is `base_blurred` only
 /// inside `changed`: `base_blurred` with the pixels within the kernel's reach of a changed
 /// region blurred again, the same sums in the same order, so the result is [`blur`]'s to the
-/// bit. `base_blurred` must be `w·h` values, else the whole image is blurred.
+/// bit. `base_blurred` must be `w·h` values, else the whole image is blurred. Written into
+/// `out` (a buffer a camera reuses frame after frame).
 pub fn blur_changed(
-    values: &[f64],
-    w: usize,
-    h: usize,
-    sigma_px: f64,
-    base_blurred: &[f64],
-    changed: &[Roi],
-) -> Vec<f64> {
-    let mut out = Vec::new();
-    blur_changed_into(values, w, h, sigma_px, base_blurred, changed, &mut out);
-    out
-}
-
-/// [`blur_changed`] into `out` (a buffer a camera reuses frame after frame).
-pub fn blur_changed_into(
     values: &[f64],
     w: usize,
     h: usize,
@@ -237,14 +224,14 @@ mod tests {
         for sigma in [0.6, 1.3] {
             let base_blurred = blur(&base, w, h, sigma);
             let whole = blur(&now, w, h, sigma);
-            assert_eq!(blur_changed(&now, w, h, sigma, &base_blurred, &rois), whole);
+            let mut out = vec![9.0; 3];
+            blur_changed(&now, w, h, sigma, &base_blurred, &rois, &mut out);
+            assert_eq!(out, whole);
             // A changed pixel left out of the regions shows (the test can fail).
             let mut other = now.clone();
             other[25 * w + 35] = 0.5;
-            assert_ne!(
-                blur_changed(&other, w, h, sigma, &base_blurred, &rois),
-                blur(&other, w, h, sigma)
-            );
+            blur_changed(&other, w, h, sigma, &base_blurred, &rois, &mut out);
+            assert_ne!(out, blur(&other, w, h, sigma));
         }
     }
 

@@ -302,21 +302,16 @@ impl<M: RayModel> Renderer<M> {
 
     /// Reflectance image of `scene` (row-major, `w·h` values in 0…1).
     pub fn render(&mut self, scene: &Scene) -> Vec<f64> {
-        self.render_with_rois(scene).0
-    }
-
-    /// [`Self::render`], also returning the regions of interest drawn: outside them the image
-    /// is [`Self::static_reflectance`].
-    pub fn render_with_rois(&mut self, scene: &Scene) -> (Vec<f64>, Vec<Roi>) {
         let mut out = Vec::new();
-        let rois = self.render_with_rois_into(scene, &mut out);
-        (out, rois)
+        self.render_with_rois(scene, &mut out);
+        out
     }
 
-    /// [`Self::render_with_rois`] into `out` (resized to the image), so that a camera taking
-    /// frame after frame reuses one buffer: a fresh 2.4 MB image a frame cost a study a tenth
-    /// of its time in page faults.
-    pub fn render_with_rois_into(&mut self, scene: &Scene, out: &mut Vec<f64>) -> Vec<Roi> {
+    /// [`Self::render`] into `out` (resized to the image), returning the regions of interest
+    /// drawn: outside them the image is [`Self::static_reflectance`]. A camera taking frame
+    /// after frame reuses one buffer: a fresh 2.4 MB image a frame cost a study a tenth of its
+    /// time in page faults.
+    pub fn render_with_rois(&mut self, scene: &Scene, out: &mut Vec<f64>) -> Vec<Roi> {
         let (w, h) = self.model.image_size();
         let rois = self.rois(scene);
         if self.rays_background != scene.background {
