@@ -81,6 +81,25 @@ pub fn inside_image(q: &Vector2<f64>, size: (u32, u32), margin_px: f64) -> bool 
         && q.y <= f64::from(size.1) - 0.5 - margin_px
 }
 
+/// The pixels `[left, right]` of world point `p` (m) in `cameras`, when it projects
+/// `margin_px` inside both images; `None` otherwise (also when a projection fails).
+pub fn in_both_images(
+    cameras: &[CameraModel; 2],
+    p: &Vector3<f64>,
+    margin_px: f64,
+) -> Option<[Vector2<f64>; 2]> {
+    let l = cameras[0].project(p).ok()?;
+    let r = cameras[1].project(p).ok()?;
+    (inside_image(&l, size_of(&cameras[0]), margin_px)
+        && inside_image(&r, size_of(&cameras[1]), margin_px))
+    .then_some([l, r])
+}
+
+/// A model's image size (width, height) px, (0, 0) when it has none.
+fn size_of(c: &CameraModel) -> (u32, u32) {
+    c.image_size.map(|[w, h]| (w, h)).unwrap_or((0, 0))
+}
+
 impl VisibilityPolicy {
     /// The fiducial's pixels `[left, right]` at joints `q` by the chain and the models, when
     /// the pose passes every rule; `None` otherwise (also when FK or a projection fails).
@@ -107,14 +126,13 @@ impl VisibilityPolicy {
                 return None;
             }
         }
-        let size = |c: &CameraModel| c.image_size.map(|[w, h]| (w, h)).unwrap_or((0, 0));
         if let Some(outline) = &self.outline {
             let flange = chain.world_from_flange(q).ok()?;
             for point in &outline.points_flange_m {
                 let e = flange.transform_point(&(*point).into()).coords;
                 for c in cameras {
                     let px = c.project(&e).ok()?;
-                    if !inside_image(&px, size(c), outline.margin_px) {
+                    if !inside_image(&px, size_of(c), outline.margin_px) {
                         return None;
                     }
                 }
@@ -127,18 +145,14 @@ impl VisibilityPolicy {
                     e[axis] += sign * self.fiducial_radius_m;
                     for c in cameras {
                         let px = c.project(&e).ok()?;
-                        if !inside_image(&px, size(c), 0.0) {
+                        if !inside_image(&px, size_of(c), 0.0) {
                             return None;
                         }
                     }
                 }
             }
         }
-        let l = cameras[0].project(&p).ok()?;
-        let r = cameras[1].project(&p).ok()?;
-        (inside_image(&l, size(&cameras[0]), self.image_margin_px)
-            && inside_image(&r, size(&cameras[1]), self.image_margin_px))
-        .then_some([l, r])
+        in_both_images(cameras, &p, self.image_margin_px)
     }
 }
 

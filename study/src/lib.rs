@@ -19,7 +19,7 @@ pub mod targets;
 pub use error::StudyError;
 pub use hips::preplan::{generate_preplan, PreplanOptions, PreplanPose};
 pub use methods::{Calibrations, Method, MethodRun};
-pub use preplan::{study_preplan, StereoPx};
+pub use preplan::study_preplan;
 pub use rig::{oracle_loop, study_loop, StudyArm, StudyCameras, StudyLoop};
 pub use run::{
     noise_stream, run_study, MethodOutcome, PreplanSummary, ResidualTrace, RunOptions, StudyReport,

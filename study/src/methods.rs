@@ -10,11 +10,10 @@ use hips::chain_kinematics::ChainKinematics;
 use hips::estimate::{EstimatorKind, LocalCorrection, TransitionWeights, WeightPolicy};
 use hips::hardware::{Arm, FiducialTracker, StereoCamera};
 use hips::hips_loop::{ApproachReport, HipsLoop};
-use hips::target::Target;
+use hips::target::{StereoPixel, Target};
 use hips::target_move::{execute_target_move, plan_target_move, MoveMode};
 
 use crate::error::StudyError;
-use crate::preplan::StereoPx;
 
 /// One positioning method. JSON names: `standard`, `static` (what `hips calibrate` + `hips
 /// move --static` do on a rig), `static_paper` (eq. 1), `online` (what `hips move` does on a
@@ -96,7 +95,7 @@ impl Method {
         &self,
         l: &mut HipsLoop<A, C, T, ChainKinematics>,
         calibrations: &Calibrations,
-        cue_px: &StereoPx,
+        cue_px: &StereoPixel,
     ) -> Result<MethodRun, StudyError> {
         let target = Target::Image(*cue_px);
         let static_models = || (calibrations.static_models.clone(), None);

@@ -2,31 +2,13 @@
 //! generator of `hips::preplan` over the set-up's [`PreplanFamily`], judged only by the joint
 //! space, the reach and what the nominal chain and cameras say is visible; no target.
 
-use hips::camera::CameraModel;
 use hips::preplan::{generate_preplan, PreplanOptions};
 use hips::visibility::{Outline, VisibilityPolicy};
-use mock_hw::oracle::inside_image;
 use mock_hw::render::RayModel;
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 
 use crate::error::StudyError;
 use crate::setup::{PreplanFamily, StudySetup};
-
-/// Stereo pixels (left, right) of one point.
-pub type StereoPx = [Vector2<f64>; 2];
-
-/// The pixels of `p` (m, world) in both `models`, when it lies `margin_px` inside both images.
-pub(crate) fn project_pair(
-    models: &[CameraModel; 2],
-    p: &Vector3<f64>,
-    margin_px: f64,
-) -> Option<StereoPx> {
-    let l = models[0].pixel(p)?;
-    let r = models[1].pixel(p)?;
-    (inside_image(&l, models[0].image_size(), margin_px)
-        && inside_image(&r, models[1].image_size(), margin_px))
-    .then_some([l, r])
-}
 
 /// The visibility rule of the study's preplan ([`hips::visibility::VisibilityPolicy`], the
 /// rule `hips calibrate` uses): the fiducial's centre 20 px inside both nominal images; for a

@@ -9,11 +9,11 @@ use serde::Serialize;
 
 use crate::error::StudyError;
 use crate::methods::{Calibrations, Method};
-use crate::preplan::{project_pair, study_preplan};
+use crate::preplan::study_preplan;
 use crate::rig::{StudyCameras, StudyLoop};
 use crate::setup::StudySetup;
 use crate::stats::ErrorStats;
-use crate::targets::{paper_target_grid, reachable};
+use crate::targets::{paper_target_grid, reachable, truth_cues};
 
 /// The noise stream of `grid_index` in the study of `seed` (distinct for every pair; the
 /// preplan keeps the sensor's own stream).
@@ -144,10 +144,11 @@ pub fn run_study<C: StudyCameras, T: FiducialTracker>(
         };
         if !reachable(setup, t) {
             unreachable.push(i);
-        } else if project_pair(&setup.truth_cameras, t, 0.0).is_none() {
-            not_visible.push(i);
         } else {
-            targets.push((i, *t));
+            match truth_cues(setup, t) {
+                Some(cue_px) => targets.push((i, *t, cue_px)),
+                None => not_visible.push(i),
+            }
         }
     }
 
@@ -194,12 +195,10 @@ pub fn run_study<C: StudyCameras, T: FiducialTracker>(
         })
         .collect();
     let mut trace = None;
-    for (grid_index, target) in &targets {
-        let cue_px = project_pair(&setup.truth_cameras, target, -1e9)
-            .ok_or_else(|| StudyError::Config(format!("target {grid_index} does not project")))?;
+    for (grid_index, target, cue_px) in &targets {
         for (method, outcome) in options.methods.iter().zip(methods.iter_mut()) {
             l.cameras.reseed(noise_stream(seed, *grid_index));
-            let run = method.run(l, &calibrations, &cue_px);
+            let run = method.run(l, &calibrations, cue_px);
             let (failure, missed, residuals) = match run {
                 Ok(r) => (None, r.missed, r.residuals),
                 Err(e) => (Some(e.to_string()), 0, None),
@@ -230,7 +229,7 @@ pub fn run_study<C: StudyCameras, T: FiducialTracker>(
         seed,
         targets: targets
             .iter()
-            .map(|(i, t)| StudyTarget {
+            .map(|(i, t, _)| StudyTarget {
                 grid_index: *i,
                 position_m: [t.x, t.y, t.z],
             })

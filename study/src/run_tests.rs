@@ -115,7 +115,7 @@ fn online_bundle_estimates_link_corrections_and_places_the_tool() {
         bundle: l.models().cloned().zip(l.corrected_kinematics().cloned()),
     };
     let t = Vector3::new(0.52, 0.0, 0.15);
-    let cue_px = project_pair(&setup.truth_cameras, &t, 0.0).unwrap();
+    let cue_px = crate::targets::truth_cues(&setup, &t).unwrap();
     let run = Method::Online.run(&mut l, &calibrations, &cue_px).unwrap();
     // The approach comes down from above: its first samples can be above the image top.
     assert!(

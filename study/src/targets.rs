@@ -1,6 +1,8 @@
 //! The paper's 60 nominal target locations (`paper-study.md`, "Targets").
 
 use hips::kinematics::{paper_arm_ik, PAPER_ARM_LENGTHS_M};
+use hips::target::StereoPixel;
+use hips::visibility::in_both_images;
 use nalgebra::Vector3;
 
 use crate::setup::StudySetup;
@@ -38,6 +40,12 @@ pub fn reachable(setup: &StudySetup, t: &Vector3<f64>) -> bool {
     let nominal = paper_arm_ik(PAPER_ARM_LENGTHS_M, t, setup.tool_pitch_rad, true);
     let truth = setup.truth_arm.ik(t, setup.tool_pitch_rad, true);
     matches!((nominal, truth), (Ok(a), Ok(b)) if within(a) && within(b))
+}
+
+/// The cue pixels of target `t` (m, world): its noise-free projection into both truth cameras,
+/// `None` where it is outside either image (the protocol drops the target) or does not project.
+pub fn truth_cues(setup: &StudySetup, t: &Vector3<f64>) -> Option<StereoPixel> {
+    in_both_images(&setup.truth_cameras, t, 0.0)
 }
 
 #[cfg(test)]
