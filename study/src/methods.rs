@@ -167,6 +167,17 @@ pub struct Calibrations {
     pub bundle: Option<([CameraModel; 2], ChainKinematics)>,
 }
 
+impl Calibrations {
+    /// The bundle calibration of `l` after its [`HipsLoop::bundle_fit`]: the loop's models and
+    /// corrected chain; `None` when no bundle fit has succeeded.
+    pub fn bundle_of<A: Arm, C: StereoCamera, T: FiducialTracker>(
+        l: &HipsLoop<A, C, T, ChainKinematics>,
+    ) -> Option<([CameraModel; 2], ChainKinematics)> {
+        l.bundle()?;
+        l.models().cloned().zip(l.corrected_kinematics().cloned())
+    }
+}
+
 /// What a method run returns besides the final arm position.
 #[derive(Debug, Clone, Default)]
 pub struct MethodRun {

@@ -163,9 +163,7 @@ pub fn run_study<C: StudyCameras, T: FiducialTracker>(
     let static_models = [fits[0].model.clone(), fits[1].model.clone()];
     let bundle = if options.methods.iter().any(Method::uses_bundle) {
         l.bundle_fit()?;
-        let models = l.models().cloned();
-        let corrected = l.corrected_kinematics().cloned();
-        models.zip(corrected)
+        Calibrations::bundle_of(l)
     } else {
         None
     };

@@ -112,7 +112,7 @@ fn online_bundle_estimates_link_corrections_and_places_the_tool() {
     let calibrations = Calibrations {
         nominal: setup.nominal_cameras.clone(),
         static_models: [fits[0].model.clone(), fits[1].model.clone()],
-        bundle: l.models().cloned().zip(l.corrected_kinematics().cloned()),
+        bundle: Calibrations::bundle_of(&l),
     };
     let t = Vector3::new(0.52, 0.0, 0.15);
     let cue_px = crate::targets::truth_cues(&setup, &t).unwrap();

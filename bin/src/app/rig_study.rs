@@ -219,10 +219,7 @@ pub fn run_rig_study(
     // What the rig calibrates and moves with: with the bundle estimator the bundle fit's
     // models and corrected chain (a failed bundle fit leaves eq. 1, as `hips calibrate` does).
     rig_calibration_fit(&mut l, &fits, None);
-    calibrations.bundle = l
-        .bundle()
-        .and(l.models().cloned())
-        .zip(l.corrected_kinematics().cloned());
+    calibrations.bundle = Calibrations::bundle_of(&l);
     let rig_methods = match (l.settings.estimator, &calibrations.bundle) {
         (EstimatorKind::Bundle, Some(_)) => (Method::Static, Method::Online),
         _ => (
