@@ -203,23 +203,12 @@ pub fn shifted(model: &CameraModel, bias_px: &Vector2<f64>) -> CameraModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testutil::left_truth;
     use nalgebra::Vector3;
-
-    fn camera() -> CameraModel {
-        CameraModel::cahvor(
-            Vector3::new(0.09147, -0.05154, 0.13049),
-            Vector3::new(0.932, 0.050, 0.359),
-            Vector3::new(265.423, 355.507, 110.901),
-            Vector3::new(36.251, 2.523, 367.422),
-            Vector3::new(0.920, 0.048, 0.388),
-            Vector3::new(0.000, -0.275, 0.0482),
-        )
-        .unwrap()
-    }
 
     #[test]
     fn a_shift_moves_every_pixel_by_the_bias() {
-        let m = camera();
+        let m = left_truth();
         let b = Vector2::new(1.5, -0.75);
         let s = shifted(&m, &b);
         for p in [
@@ -252,7 +241,7 @@ mod tests {
     #[test]
     fn a_systematic_offset_is_absorbed_and_noise_is_not() {
         let chain = Chain::paper_arm();
-        let cams = [camera(), camera()];
+        let cams = [left_truth(), left_truth()];
         // Observed 2 px right of and 1 px below the prediction: the bias is −(2, 1).
         let off = Vector2::new(2.0, 1.0);
         let b = local_bias(
