@@ -98,24 +98,21 @@ impl Method {
         cue_px: &StereoPixel,
     ) -> Result<MethodRun, StudyError> {
         let target = Target::Image(*cue_px);
-        let static_models = || (calibrations.static_models.clone(), None);
-        let bundle = || {
-            calibrations
-                .bundle
-                .clone()
-                .ok_or_else(|| StudyError::Config(format!("{}: no bundle fit", self.name())))
-        };
         let (models, corrected) = match self {
             Method::Standard => (calibrations.nominal.clone(), None),
             Method::StaticPaper | Method::OnlinePaper | Method::OnlineWeighted { .. } => {
-                static_models()
+                (calibrations.static_models.clone(), None)
             }
             Method::Static | Method::Online | Method::OnlineGlobal => {
-                let (m, k) = bundle()?;
+                let (m, k) = calibrations
+                    .bundle
+                    .clone()
+                    .ok_or_else(|| StudyError::Config(format!("{}: no bundle fit", self.name())))?;
                 (m, Some(k))
             }
         };
         l.set_calibration(models, corrected);
+        // The camera estimator has no local correction; the bundle's ignores the weights.
         let (estimator, policy, local) = match self {
             Method::Standard | Method::StaticPaper | Method::Static => {
                 let plan = plan_target_move(l, &target, MoveMode::Static)?;
@@ -123,32 +120,34 @@ impl Method {
                 execute_target_move(l, &target, plan, 0.0)?;
                 return Ok(MethodRun::default());
             }
-            Method::OnlinePaper => (EstimatorKind::Camera, WeightPolicy::paper(), None),
+            Method::OnlinePaper => (
+                EstimatorKind::Camera,
+                WeightPolicy::paper(),
+                l.settings.local_correction,
+            ),
             Method::OnlineWeighted { transition } => (
                 EstimatorKind::Camera,
                 WeightPolicy {
                     preplan: 1.0,
                     transition: *transition,
                 },
-                None,
+                l.settings.local_correction,
             ),
             Method::Online => (
                 EstimatorKind::Bundle,
                 l.settings.policy,
-                Some(LocalCorrection::Shrunk),
+                LocalCorrection::Shrunk,
             ),
             Method::OnlineGlobal => (
                 EstimatorKind::Bundle,
                 l.settings.policy,
-                Some(LocalCorrection::Off),
+                LocalCorrection::Off,
             ),
         };
         let saved = l.settings.clone();
         l.settings.estimator = estimator;
         l.settings.policy = policy;
-        if let Some(local) = local {
-            l.settings.local_correction = local;
-        }
+        l.settings.local_correction = local;
         let report = l.approach(&target);
         l.settings = saved;
         Ok(MethodRun::of(&report?))
