@@ -52,9 +52,11 @@ pub struct OracleCameras {
     corners: Option<(CornersTruth, OracleStereo<CameraModel>)>,
     queue: Queue,
     clock: SimClock,
-    frame_interval: Duration,
     sequence: u64,
 }
+
+/// Simulated time between two captures.
+const FRAME_INTERVAL: Duration = Duration::from_millis(33);
 
 /// The tracker paired with [`OracleCameras`]: each `find` hands out the next image's
 /// measurement (left, then right, as the HIPS loop asks for them).
@@ -78,7 +80,6 @@ impl OracleCameras {
                 corners: None,
                 queue: queue.clone(),
                 clock,
-                frame_interval: Duration::from_millis(33),
                 sequence: 0,
             },
             OracleTracker { queue },
@@ -137,7 +138,7 @@ impl StereoCamera for OracleCameras {
                 q.push_back(seen.map(|s| (s[k], corners.map(|c| c[k]))));
             }
         }
-        self.clock.advance(self.frame_interval);
+        self.clock.advance(FRAME_INTERVAL);
         self.sequence += 1;
         let frame = |sequence| Frame {
             image: GrayImage::new(1, 1),
