@@ -12,8 +12,8 @@ use crate::camera::CameraModel;
 use crate::error::{HipsError, Result};
 pub use crate::estimate::Observation;
 use crate::estimate::{
-    bundle_fit, static_fit, BundleEstimator, BundleOptions, BundleResult, CameraEstimator,
-    Estimator, EstimatorKind, FitResult, Sample,
+    bundle_fit, static_fit, BundleEstimator, BundleResult, CameraEstimator, Estimator,
+    EstimatorKind, FitResult, Sample,
 };
 use crate::hardware::{Arm, Detection, FiducialTracker, StereoCamera};
 use crate::planner::{take_up_waypoint, Kinematics};
@@ -333,16 +333,6 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         Ok(fits)
     }
 
-    /// The bundle's options from the loop's settings: the corrections of
-    /// [`LoopSettings::corrections`] and the camera parameters of [`LoopSettings::fit`] (a
-    /// rig's `[hips] fit`, as the Static fit and the camera estimator fit them).
-    fn bundle_options(&self, chain: &crate::kinematics::Chain) -> Result<BundleOptions> {
-        Ok(BundleOptions {
-            spec: self.settings.fit.spec,
-            ..BundleOptions::with_corrections(chain, &self.settings.corrections)?
-        })
-    }
-
     /// The bundle fit of the preplan (beyond the paper): both cameras and the kinematic
     /// corrections of [`LoopSettings::corrections`] fitted together to the preplan
     /// observations, from the Static models (run [`HipsLoop::static_fit`] first) or else the
@@ -371,7 +361,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
                          static fit first"
                     .into(),
             })?;
-        let options = self.bundle_options(chain)?;
+        let options = self.settings.bundle_options(chain)?;
         let fit = bundle_fit(chain, &self.preplan, [&start[0], &start[1]], &options)?;
         let corrected = self
             .kinematics
@@ -423,7 +413,7 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
                         reason: "the loop's kinematics are not a chain that can be corrected"
                             .into(),
                     })?;
-                let options = self.bundle_options(chain)?;
+                let options = self.settings.bundle_options(chain)?;
                 let fit = self
                     .bundle
                     .clone()

@@ -24,6 +24,7 @@ pub mod loop_report;
 pub mod loop_settings;
 pub mod planner;
 pub mod preplan;
+pub mod preplan_design;
 pub mod safety;
 pub mod target;
 pub mod target_frame;

@@ -6,8 +6,12 @@ use std::time::Duration;
 use nalgebra::{Vector2, Vector3};
 
 use crate::camera::CameraModel;
-use crate::estimate::{Corrections, EstimatorKind, FitOptions, LocalCorrection, WeightPolicy};
+use crate::error::Result;
+use crate::estimate::{
+    BundleOptions, Corrections, EstimatorKind, FitOptions, LocalCorrection, WeightPolicy,
+};
 use crate::hardware::Detection;
+use crate::kinematics::Chain;
 use crate::planner::PlannerSettings;
 
 /// Where the loop takes a fiducial's pixel from, for a detection that has corners (a tag).
@@ -67,6 +71,20 @@ pub struct LoopSettings {
     /// Whether the bundle estimator shifts its models by the local bias of the transition
     /// samples ([`LocalCorrection::Shrunk`], the default) or keeps the global fit.
     pub local_correction: LocalCorrection,
+}
+
+impl LoopSettings {
+    /// The bundle's options from these settings: the corrections of
+    /// [`LoopSettings::corrections`] (of `chain`) and the camera parameters of
+    /// [`LoopSettings::fit`] (a rig's `[hips] fit`, as the Static fit and the camera estimator
+    /// fit them). What the loop's bundle fits and the preplan design
+    /// ([`crate::preplan_design`]) predict with. Errors naming a correction `chain` lacks.
+    pub fn bundle_options(&self, chain: &Chain) -> Result<BundleOptions> {
+        Ok(BundleOptions {
+            spec: self.fit.spec,
+            ..BundleOptions::with_corrections(chain, &self.corrections)?
+        })
+    }
 }
 
 impl Default for LoopSettings {

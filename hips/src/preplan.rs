@@ -60,13 +60,24 @@ pub struct PreplanPose {
     pub predicted_px: [Vector2<f64>; 2],
 }
 
-/// Choose the preplan poses. `feature(q)` returns the predicted fiducial pixels in both images
-/// when `q` is reachable and visible with margin, `None` otherwise.
-pub fn generate_preplan<F>(
+/// The Halton candidates of `options` that `feature(q)` accepts (reachable and visible with
+/// margin: it returns the predicted fiducial pixels in both images, `None` otherwise), in draw
+/// order. Errors when there are fewer than `options.poses`.
+pub fn visible_candidates<F>(options: &PreplanOptions, feature: F) -> Result<Vec<PreplanPose>>
+where
+    F: FnMut(&[f64]) -> Option<[Vector2<f64>; 2]>,
+{
+    Ok(halton_candidates(options, feature)?
+        .into_iter()
+        .map(|(p, _)| p)
+        .collect())
+}
+
+/// [`visible_candidates`] with each one's Halton coordinates in [0, 1) (one per joint).
+fn halton_candidates<F>(
     options: &PreplanOptions,
-    image_size: (u32, u32),
     mut feature: F,
-) -> Result<Vec<PreplanPose>>
+) -> Result<Vec<(PreplanPose, Vec<f64>)>>
 where
     F: FnMut(&[f64]) -> Option<[Vector2<f64>; 2]>,
 {
@@ -77,31 +88,24 @@ where
             reason: format!("{n} joints (1..={} supported)", PRIMES.len()),
         });
     }
-    let scale = f64::from(image_size.0.max(1));
     let mut poses = Vec::new();
-    let mut feats: Vec<DVector<f64>> = Vec::new();
     for k in 1..=options.candidates as u64 {
-        let mut q = Vec::with_capacity(n);
-        let mut qn = Vec::with_capacity(n);
-        for (j, (lo, hi)) in options.limits_rad.iter().enumerate() {
-            let (lo, hi) = (lo + options.limit_margin_rad, hi - options.limit_margin_rad);
-            let u = radical_inverse(k, PRIMES[j]);
-            q.push(lo + u * (hi - lo));
-            qn.push(u);
-        }
+        let u: Vec<f64> = (0..n).map(|j| radical_inverse(k, PRIMES[j])).collect();
+        let q: Vec<f64> = options
+            .limits_rad
+            .iter()
+            .zip(&u)
+            .map(|((lo, hi), u)| {
+                let (lo, hi) = (lo + options.limit_margin_rad, hi - options.limit_margin_rad);
+                lo + u * (hi - lo)
+            })
+            .collect();
         if let Some(px) = feature(&q) {
-            let mut f = vec![
-                px[0].x / scale,
-                px[0].y / scale,
-                px[1].x / scale,
-                px[1].y / scale,
-            ];
-            f.extend(qn.iter().map(|u| u * options.joint_weight));
-            feats.push(DVector::from_vec(f));
-            poses.push(PreplanPose {
+            let pose = PreplanPose {
                 q_rad: q,
                 predicted_px: px,
-            });
+            };
+            poses.push((pose, u));
         }
     }
     if poses.len() < options.poses {
@@ -114,6 +118,37 @@ where
             ),
         });
     }
+    Ok(poses)
+}
+
+/// Choose the preplan poses. `feature(q)` returns the predicted fiducial pixels in both images
+/// when `q` is reachable and visible with margin, `None` otherwise. Of the
+/// [`visible_candidates`], the poses spread farthest apart in both images and in the joint
+/// space (normalised to the limits, weighted by `options.joint_weight`), by farthest-point
+/// selection from the candidate nearest their mean.
+pub fn generate_preplan<F>(
+    options: &PreplanOptions,
+    image_size: (u32, u32),
+    feature: F,
+) -> Result<Vec<PreplanPose>>
+where
+    F: FnMut(&[f64]) -> Option<[Vector2<f64>; 2]>,
+{
+    let candidates = halton_candidates(options, feature)?;
+    let scale = f64::from(image_size.0.max(1));
+    let feats: Vec<DVector<f64>> = candidates
+        .iter()
+        .map(|(p, u)| {
+            let mut f = vec![
+                p.predicted_px[0].x / scale,
+                p.predicted_px[0].y / scale,
+                p.predicted_px[1].x / scale,
+                p.predicted_px[1].y / scale,
+            ];
+            f.extend(u.iter().map(|u| u * options.joint_weight));
+            DVector::from_vec(f)
+        })
+        .collect();
     let mean = feats
         .iter()
         .fold(DVector::zeros(feats[0].len()), |a, f| a + f)
@@ -136,7 +171,10 @@ where
             nearest[i] = nearest[i].min((f - &feats[next]).norm());
         }
     }
-    Ok(chosen.into_iter().map(|i| poses[i].clone()).collect())
+    Ok(chosen
+        .into_iter()
+        .map(|i| candidates[i].0.clone())
+        .collect())
 }
 
 #[cfg(test)]
