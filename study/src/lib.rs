@@ -18,6 +18,7 @@ pub mod targets;
 
 pub use error::StudyError;
 pub use hips::preplan::{generate_preplan, PreplanOptions, PreplanPose};
+pub use hips::preplan_design::PreplanSelection;
 pub use methods::{Calibrations, Method, MethodRun};
 pub use preplan::study_preplan;
 pub use rig::{oracle_loop, study_loop, StudyArm, StudyCameras, StudyLoop};

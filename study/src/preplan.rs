@@ -1,8 +1,11 @@
 //! The study's preplan (`paper-study.md`, "The preplanned trajectory"): poses from the
-//! generator of `hips::preplan` over the set-up's [`PreplanFamily`], judged only by the joint
-//! space, the reach and what the nominal chain and cameras say is visible; no target.
+//! Halton candidates of `hips::preplan` over the set-up's [`PreplanFamily`], judged only by the
+//! joint space, the reach and what the nominal chain and cameras say is visible, then chosen
+//! ([`PreplanSelection`]) for the protocol's declared work volume
+//! ([`hips::preplan_design`]) or spread out ([`hips::preplan::generate_preplan`]); no target.
 
-use hips::preplan::{generate_preplan, PreplanOptions};
+use hips::preplan::{generate_preplan, visible_candidates, PreplanOptions};
+use hips::preplan_design::{box_grid, design_preplan, reachable_work_points, PreplanSelection};
 use hips::visibility::{Outline, VisibilityPolicy};
 use mock_hw::render::RayModel;
 use nalgebra::Vector3;
@@ -37,9 +40,16 @@ pub fn study_visibility(setup: &StudySetup) -> VisibilityPolicy {
 /// Maps the preplan generator's coordinates to joint angles (rad).
 type ToJoints = Box<dyn Fn(&[f64]) -> Vec<f64>>;
 
-/// The study's preplan: 40 poses from the generator over the set-up's [`PreplanFamily`],
-/// inside the joint limits, visible by [`study_visibility`] with the nominal chain and
-/// cameras.
+/// Work points of the design along each axis of the protocol's work volume
+/// ([`StudySetup::target_volume_m`]): 0.10 m apart in x and y, 0.125 m in z.
+pub const WORK_GRID: [usize; 3] = [4, 5, 3];
+
+/// The study's preplan: 40 poses of the Halton candidates over the set-up's
+/// [`PreplanFamily`] that are inside the joint limits and visible by [`study_visibility`] with
+/// the nominal chain and cameras, chosen by the set-up's [`PreplanSelection`]:
+/// [`PreplanSelection::Designed`] for the least predicted placement error of the bundle fit
+/// over the [`WORK_GRID`] points of the protocol's work volume that the nominal kinematics
+/// reach, [`PreplanSelection::Spread`] by farthest-point spread in both images and the joints.
 pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f64>>, StudyError> {
     let limits = setup.arm.limits_rad.clone();
     // Generator coordinates → joints.
@@ -85,12 +95,41 @@ pub fn study_preplan(setup: &StudySetup, candidates: usize) -> Result<Vec<Vec<f6
             .all(|(v, (lo, hi))| v >= lo && v <= hi)
     };
     let visibility = study_visibility(setup);
-    let poses = generate_preplan(&options, size, |u| {
+    let feature = |u: &[f64]| {
         let q = to_joints(u);
         if !within(&q) {
             return None;
         }
         visibility.check(&setup.nominal_chain, &setup.nominal_cameras, &q)
-    })?;
-    Ok(poses.into_iter().map(|p| to_joints(&p.q_rad)).collect())
+    };
+    if setup.preplan_selection == PreplanSelection::Spread {
+        let poses = generate_preplan(&options, size, feature)?;
+        return Ok(poses.into_iter().map(|p| to_joints(&p.q_rad)).collect());
+    }
+    let candidates: Vec<Vec<f64>> = visible_candidates(&options, feature)?
+        .iter()
+        .map(|p| to_joints(&p.q_rad))
+        .collect();
+    let (lo, hi) = setup.target_volume_m();
+    let work = reachable_work_points(
+        &setup.nominal_kinematics()?,
+        &box_grid(&lo, &hi, WORK_GRID),
+        &setup.arm.start_rad,
+    );
+    let bundle = crate::rig::loop_settings(setup, hips::loop_settings::TagCentre::default())
+        .bundle_options(&setup.nominal_chain)?;
+    let cameras = [&setup.nominal_cameras[0], &setup.nominal_cameras[1]];
+    let design = design_preplan(
+        &setup.nominal_chain,
+        cameras,
+        &bundle,
+        &candidates,
+        &work,
+        setup.preplan_poses,
+    )?;
+    Ok(design
+        .chosen
+        .into_iter()
+        .map(|i| candidates[i].clone())
+        .collect())
 }

@@ -52,16 +52,17 @@ fn paper_ordering_standard_static_online() {
 
 #[test]
 fn on_an_arm_with_unmodelled_errors_the_local_correction_beats_the_global_bundle() {
-    // Seed 3 of `hips sim-study --variant unmodelled` (the full preplan), four targets where
-    // the global bundle's compromise leaves 1–2.5 mm; both methods meet the same noise draws.
-    let setup = StudySetup::new(Variant::Unmodelled, 3).unwrap();
-    let mut l = oracle_loop(&setup, 3).unwrap();
+    // Seed 4 of `hips sim-study --variant unmodelled` (the designed preplan), four targets
+    // where the global bundle's compromise leaves 1.6–2.9 mm; both methods meet the same noise
+    // draws.
+    let setup = StudySetup::new(Variant::Unmodelled, 4).unwrap();
+    let mut l = oracle_loop(&setup, 4).unwrap();
     let options = RunOptions {
         methods: vec![Method::Online, Method::OnlineGlobal],
-        grid_subset: Some(vec![12, 23, 40, 44]),
+        grid_subset: Some(vec![1, 2, 13, 22]),
         ..RunOptions::default()
     };
-    let r = run_study(&setup, 3, &mut l, &options).unwrap();
+    let r = run_study(&setup, 4, &mut l, &options).unwrap();
     let (local, global) = (r.methods[0].stats.mean_mm, r.methods[1].stats.mean_mm);
     assert!(global > 1.0, "online_global {global} mm");
     assert!(

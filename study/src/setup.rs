@@ -4,6 +4,7 @@ use hips::camera::{CameraModel, FitSet};
 use hips::chain_kinematics::ChainKinematics;
 use hips::estimate::Corrections;
 use hips::kinematics::{Branch, Chain, IkOptions, JointSign};
+use hips::preplan_design::PreplanSelection;
 use nalgebra::Vector3;
 
 use crate::error::StudyError;
@@ -92,6 +93,8 @@ pub struct StudySetup {
     pub preplan_poses: usize,
     /// Where the preplan's poses are drawn from.
     pub preplan_family: PreplanFamily,
+    /// How they are chosen.
+    pub preplan_selection: PreplanSelection,
     /// The volume where the work happens (min, max corners, world m): when set, the preplan
     /// keeps only poses whose tool point is inside it ([`StudySetup::target_volume_m`] is the
     /// protocol's); `None` (the default): anywhere the arm reaches and the cameras see.
@@ -170,6 +173,7 @@ impl StudySetup {
                 pitch_min_rad: 0.0,
                 pitch_max_rad: std::f64::consts::FRAC_PI_2,
             },
+            preplan_selection: PreplanSelection::Designed,
             preplan_volume_m: None,
             camera_fit: FitSet::All,
             corrections: Corrections::default(),

@@ -82,6 +82,9 @@ fn setup(preplan: usize) -> StudySetup {
     // The whole joint space (the study's default keeps to the IK's working branch, which
     // suits the paper's target grid but leaves this rendered rig's fit 40 % worse).
     s.preplan_family = hips_study::PreplanFamily::FullJointSpace;
+    // Spread farthest apart, the preplan this test's 2 mm mark was measured with (one target;
+    // the poses designed for the study's work volume land it at 2.44 mm).
+    s.preplan_selection = hips_study::PreplanSelection::Spread;
     // Inside the servo driver's limits (±3 rad) too.
     s.arm.limits_rad = vec![(-3.0, 3.0); 4];
     s

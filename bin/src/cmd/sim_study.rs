@@ -9,7 +9,8 @@ use anyhow::{Context, Result};
 use clap::{Args as ClapArgs, ValueEnum};
 use hips::hips_loop::TagCentre;
 use hips_study::{
-    oracle_loop, run_study, Method, PreplanFamily, RunOptions, StudyReport, StudySetup, Variant,
+    oracle_loop, run_study, Method, PreplanFamily, PreplanSelection, RunOptions, StudyReport,
+    StudySetup, Variant,
 };
 
 use crate::app::demo_targets::TargetChoice;
@@ -56,6 +57,15 @@ pub enum PreplanArg {
     Full,
 }
 
+/// How the preplan's poses are chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SelectArg {
+    /// For the least predicted placement error over the protocol's work volume.
+    Designed,
+    /// Farthest apart in both images and the joints.
+    Spread,
+}
+
 /// Run the paper's simulation study and print a table like its Table 2.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
@@ -81,6 +91,11 @@ pub struct Args {
     /// 0–90°; the default) or the whole joint space (every joint over ±π).
     #[arg(long, value_enum, default_value_t = PreplanArg::Working)]
     pub preplan: PreplanArg,
+    /// How the preplan's poses are chosen from the visible candidates: `designed` (the default)
+    /// for the least predicted placement error over the protocol's work volume
+    /// (`hips::preplan_design`), `spread` farthest apart in both images and the joints.
+    #[arg(long, value_enum, default_value_t = SelectArg::Designed)]
+    pub preplan_select: SelectArg,
     /// Tool-pitch window of the working-branch preplan (degrees below horizontal, MIN,MAX).
     #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [0.0, 90.0])]
     pub preplan_pitch_deg: Vec<f64>,
@@ -115,7 +130,7 @@ pub struct Args {
     /// seed`; methods standard, static, static_paper, online, online_paper; `variant` is
     /// `rig:<rig name>`.
     #[arg(long, conflicts_with_all = [
-        "variant", "plot", "paper_only", "preplan", "preplan_pitch_deg", "online_weights",
+        "variant", "plot", "paper_only", "preplan", "preplan_select", "preplan_pitch_deg", "online_weights",
         "sigma_px", "backlash_takeup_deg", "tag_centre",
     ])]
     pub rig: Option<PathBuf>,
@@ -166,6 +181,10 @@ fn run_seed(args: &Args, seed: u64) -> Result<StudyReport> {
             pitch_max_rad: hi.to_radians(),
         },
         (PreplanArg::Working, w) => anyhow::bail!("--preplan-pitch-deg {w:?}: give MIN,MAX"),
+    };
+    setup.preplan_selection = match args.preplan_select {
+        SelectArg::Designed => PreplanSelection::Designed,
+        SelectArg::Spread => PreplanSelection::Spread,
     };
     setup.camera_fit = crate::app::rig_settings::fit_set(&args.fit).context("--fit")?;
     setup.corrections = args.corrections.parse().context("--corrections")?;
