@@ -15,15 +15,20 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use hips::camera::CameraModel;
 use hips::chain_kinematics::ChainKinematics;
+use hips::estimate::FitOptions;
 use hips::hardware::Arm;
+use hips::loop_settings::LoopSettings;
 use hips::planner::take_up_waypoint;
-use hips::preplan::{generate_preplan, PreplanOptions};
+use hips::preplan::{generate_preplan, visible_candidates, PreplanOptions, PreplanPose};
+use hips::preplan_design::{box_grid, design_preplan, reachable_work_points, PreplanSelection};
 use hips::visibility::VisibilityPolicy;
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
+use super::demo_targets::work_volume_m;
 use super::fit_report::image_size;
 use super::hardware::{guard_limits, RigHardware, SafetySettings};
+use super::rig_settings::fit_set;
 use crate::rig::Rig;
 
 /// The plan file of a run folder.
@@ -56,7 +61,29 @@ pub struct PlanSettings {
     /// in ([`preplan_volume_m`]); `None`: anywhere in the `[safety]` box.
     #[serde(default)]
     pub work_volume_m: Option<([f64; 3], [f64; 3])>,
+    /// `Some`: the poses are designed for the least predicted placement error over a volume
+    /// (`[hips] preplan = "designed"`, [`PlanDesign`]); `None`: spread farthest apart.
+    #[serde(default)]
+    pub design: Option<PlanDesign>,
 }
+
+/// What a designed preplan is designed for ([`hips::preplan_design`]): placements in a volume,
+/// after a bundle fit of the rig's camera parameters and corrections.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanDesign {
+    /// The volume (min, max corners, world m): the rig's work volume and the approach starts
+    /// above it ([`design_volume_m`]).
+    pub volume_m: ([f64; 3], [f64; 3]),
+    /// Work points along each axis of the volume (those the nominal IK reaches count).
+    pub grid: [usize; 3],
+    /// The camera parameters the fits estimate (`[hips] fit`).
+    pub fit: String,
+    /// The kinematic corrections the bundle estimates (`[hips] corrections`).
+    pub corrections: String,
+}
+
+/// Work points of a rig's preplan design along each axis of its volume.
+pub const DESIGN_GRID: [usize; 3] = [4, 4, 3];
 
 impl PlanSettings {
     /// The visibility policy of these settings (the workspace box is checked beside it, by
@@ -156,29 +183,41 @@ pub fn make_plan(
         }
         None => guard.check_path(kinematics, a, b).is_ok(),
     };
+    let accept = |q: &[f64]| {
+        // Every guarded point (moving joint origins, tool, fiducial) inside the box, at the
+        // pose and at its farthest take-up waypoint.
+        guard.check_goal(kinematics, q).ok()?;
+        if takeup > 0.0 {
+            let w: Vec<f64> = q
+                .iter()
+                .zip(&lower)
+                .map(|(v, lo)| (v - takeup).max(*lo).min(*v))
+                .collect();
+            guard.check_goal(kinematics, &w).ok()?;
+        }
+        let px = policy.check(chain, nominal, q)?;
+        match start_rad {
+            Some(s) if !safe(s, q) => None,
+            _ => Some(px),
+        }
+    };
+    let zeros = vec![0.0; chain.dof()];
     let choose = |poses: usize| {
         let options = PreplanOptions {
             poses,
             ..options.clone()
         };
-        generate_preplan(&options, size, |q| {
-            // Every guarded point (moving joint origins, tool, fiducial) inside the box, at
-            // the pose and at its farthest take-up waypoint.
-            guard.check_goal(kinematics, q).ok()?;
-            if takeup > 0.0 {
-                let w: Vec<f64> = q
-                    .iter()
-                    .zip(&lower)
-                    .map(|(v, lo)| (v - takeup).max(*lo).min(*v))
-                    .collect();
-                guard.check_goal(kinematics, &w).ok()?;
-            }
-            let px = policy.check(chain, nominal, q)?;
-            match start_rad {
-                Some(s) if !safe(s, q) => None,
-                _ => Some(px),
-            }
-        })
+        match &settings.design {
+            None => generate_preplan(&options, size, accept).map_err(anyhow::Error::from),
+            Some(design) => designed_preplan(
+                kinematics,
+                nominal,
+                design,
+                &options,
+                accept,
+                start_rad.unwrap_or(&zeros),
+            ),
+        }
         .context("choosing the preplan poses")
     };
     // A pose no safe move order reaches is dropped: choose one more and order again, a few
@@ -219,6 +258,52 @@ pub fn make_plan(
         settings.poses,
         dropped.len()
     )
+}
+
+/// The preplan poses of `options` that `accept` lets through, designed for `design`: the
+/// nominal IK (from `seed`, rad) of the volume's grid points gives the work points, the rig's
+/// fit and corrections the bundle whose placement error the design predicts
+/// ([`hips::preplan_design::design_preplan`]).
+fn designed_preplan(
+    kinematics: &ChainKinematics,
+    nominal: &[CameraModel; 2],
+    design: &PlanDesign,
+    options: &PreplanOptions,
+    accept: impl FnMut(&[f64]) -> Option<[Vector2<f64>; 2]>,
+    seed: &[f64],
+) -> Result<Vec<PreplanPose>> {
+    let candidates = visible_candidates(options, accept)?;
+    let (lo, hi) = (
+        Vector3::from(design.volume_m.0),
+        Vector3::from(design.volume_m.1),
+    );
+    let work = reachable_work_points(kinematics, &box_grid(&lo, &hi, design.grid), seed);
+    let settings = LoopSettings {
+        fit: FitOptions::default().with_fit_set(fit_set(&design.fit).context("hips.fit")?),
+        corrections: design.corrections.parse().context("hips.corrections")?,
+        ..LoopSettings::default()
+    };
+    let bundle = settings.bundle_options(&kinematics.chain)?;
+    let joints: Vec<Vec<f64>> = candidates.iter().map(|p| p.q_rad.clone()).collect();
+    let chosen = design_preplan(
+        &kinematics.chain,
+        [&nominal[0], &nominal[1]],
+        &bundle,
+        &joints,
+        &work,
+        options.poses,
+    )?;
+    tracing::info!(
+        work_points = work.len(),
+        candidates = candidates.len(),
+        "preplan designed: predicted placement RMS {:.3} mm per px of detection noise",
+        chosen.placement_rms_mm_per_px
+    );
+    Ok(chosen
+        .chosen
+        .into_iter()
+        .map(|i| candidates[i].clone())
+        .collect())
 }
 
 /// The largest joint difference between two poses (rad).
@@ -312,6 +397,7 @@ pub fn plan_settings(
         fiducial_radius_m: 0.75 * fiducial_size_m.max(0.0),
         backlash_takeup_rad: 0.0,
         work_volume_m: None,
+        design: None,
     }
 }
 
@@ -333,6 +419,42 @@ pub fn rig_plan_settings(
     .with_tag_normal(rig.fiducial.normal)
     .with_backlash_takeup(rig.hips.backlash_takeup_deg.to_radians())
     .with_work_volume(preplan_volume_m(rig, kinematics))
+    .with_design(rig_design(rig, kinematics))
+}
+
+/// The design of a rig's preplan when its `[hips] preplan` is `designed`: its
+/// [`design_volume_m`], [`DESIGN_GRID`], its fit and corrections.
+pub fn rig_design(rig: &Rig, kinematics: &ChainKinematics) -> Option<PlanDesign> {
+    let h = &rig.hips;
+    (h.preplan.parse::<PreplanSelection>().ok()? == PreplanSelection::Designed).then(|| {
+        PlanDesign {
+            volume_m: design_volume_m(rig, kinematics),
+            grid: DESIGN_GRID,
+            fit: h.fit.clone(),
+            corrections: h.corrections.clone(),
+        }
+    })
+}
+
+/// The volume a rig's designed preplan is designed for (min, max corners, world m): its work
+/// volume ([`work_volume_m`]: `[hips] work_volume_min_mm/max_mm`, or the `[safety]` box
+/// shrunk by a quarter on every side) with the approach starts above it.
+pub fn design_volume_m(rig: &Rig, kinematics: &ChainKinematics) -> ([f64; 3], [f64; 3]) {
+    let (lo, hi) = work_volume_m(rig);
+    with_approach_starts(rig, kinematics, lo, hi)
+}
+
+/// The box `lo`–`hi` (m) grown to hold itself moved by the approach distance along the
+/// approach's standoff (against the chain's `down`), where the On-Line approaches start.
+fn with_approach_starts(
+    rig: &Rig,
+    kinematics: &ChainKinematics,
+    lo: Vector3<f64>,
+    hi: Vector3<f64>,
+) -> ([f64; 3], [f64; 3]) {
+    let shift = -kinematics.chain.down().into_inner() * (rig.hips.approach_distance_mm / 1000.0);
+    let (lo, hi) = (lo.inf(&(lo + shift)), hi.sup(&(hi + shift)));
+    ([lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z])
 }
 
 /// [`make_plan`] for an opened rig, from where its arm stands now: poses of the arm's own
@@ -382,9 +504,7 @@ pub fn preplan_volume_m(rig: &Rig, kinematics: &ChainKinematics) -> Option<([f64
         return None;
     };
     let (lo, hi) = (Vector3::from(lo) / 1000.0, Vector3::from(hi) / 1000.0);
-    let shift = -kinematics.chain.down().into_inner() * (rig.hips.approach_distance_mm / 1000.0);
-    let (lo, hi) = (lo.inf(&(lo + shift)), hi.sup(&(hi + shift)));
-    Some(([lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z]))
+    Some(with_approach_starts(rig, kinematics, lo, hi))
 }
 
 impl PlanSettings {
@@ -404,6 +524,12 @@ impl PlanSettings {
         self
     }
 
+    /// The same settings with the poses designed for `design` (`None`: spread).
+    pub fn with_design(mut self, design: Option<PlanDesign>) -> Self {
+        self.design = design;
+        self
+    }
+
     /// The same settings with the tool kept inside `volume_m` (min, max corners, world m;
     /// [`preplan_volume_m`]) at every pose.
     pub fn with_work_volume(mut self, volume_m: Option<([f64; 3], [f64; 3])>) -> Self {
@@ -413,58 +539,5 @@ impl PlanSettings {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::app::mock_rig::default_mock_rig;
-    use crate::app::rig_settings::{nominal_kinematics, nominal_models};
-
-    fn pose(q: f64) -> PlannedPose {
-        (vec![q], [Vector2::zeros(); 2])
-    }
-
-    #[test]
-    fn poses_are_ordered_around_paths_that_leave_the_box_and_unreachable_ones_dropped() {
-        // One joint; a "wall" at 0.5 rad no path may cross, and 2.0 rad reachable from nowhere.
-        let ok = |a: &[f64], b: &[f64]| (a[0] < 0.5) == (b[0] < 0.5) && a[0] != 2.0 && b[0] != 2.0;
-        let poses = vec![pose(0.0), pose(0.9), pose(0.3), pose(2.0), pose(0.1)];
-        let (ordered, dropped) = order_by_safe_paths(poses, ok);
-        let q: Vec<f64> = ordered.iter().map(|p| p.0[0]).collect();
-        // The first stays first; nearest safe next each time; 0.9 is behind the wall.
-        assert_eq!(q, vec![0.0, 0.1, 0.3]);
-        let d: Vec<f64> = dropped.iter().map(|p| p.0[0]).collect();
-        assert_eq!(d, vec![0.9, 2.0]);
-        for w in ordered.windows(2) {
-            assert!(ok(&w[0].0, &w[1].0));
-        }
-        // A leftover that fits between two neighbours is put there.
-        let near = |a: &[f64], b: &[f64]| (a[0] - b[0]).abs() <= 0.25;
-        let (ordered, dropped) =
-            order_by_safe_paths(vec![pose(0.0), pose(0.2), pose(0.4), pose(0.1)], near);
-        let q: Vec<f64> = ordered.iter().map(|p| p.0[0]).collect();
-        assert_eq!(q, vec![0.0, 0.1, 0.2, 0.4]);
-        assert!(dropped.is_empty());
-    }
-
-    #[test]
-    fn every_pose_and_every_move_of_the_mock_rigs_plan_stays_in_the_box() {
-        let loaded = default_mock_rig().unwrap();
-        let kinematics = nominal_kinematics(&loaded).unwrap();
-        let nominal = nominal_models(&loaded).unwrap();
-        let rig = &loaded.rig;
-        let safety = SafetySettings {
-            workspace_min_m: Vector3::from(rig.safety.workspace_min_mm) / 1000.0,
-            workspace_max_m: Vector3::from(rig.safety.workspace_max_mm) / 1000.0,
-            max_joint_speed_rad_s: 1.0,
-            torque_off_on_exit: false,
-        };
-        let settings = plan_settings(true, 40, 4000, 0.04);
-        let poses = make_plan(&kinematics, &nominal, &safety, &settings, None).unwrap();
-        assert_eq!(poses.len(), 40);
-        let guard = guard_limits(&kinematics, &safety);
-        for (k, w) in poses.windows(2).enumerate() {
-            guard
-                .check_path(&kinematics, &w[0].0, &w[1].0)
-                .unwrap_or_else(|e| panic!("move {k}: {e}"));
-        }
-    }
-}
+#[path = "plan_tests.rs"]
+mod tests;

@@ -442,6 +442,11 @@ pub struct HipsSection {
     /// Off by default: on the mock paper rig the bundle fit's kinematic corrections need the
     /// joint spread of the larger box (README, "What `hips demo` does").
     pub preplan_in_work_volume: bool,
+    /// How the preplan's poses are chosen from the reachable, visible candidates: `spread`
+    /// (farthest apart in both images and the joints) or `designed` (for the least predicted
+    /// placement error of the bundle fit over the work volume and the approach starts above
+    /// it, `hips::preplan_design`).
+    pub preplan: String,
     /// Fit a tag's four corners too, not only its centre (bundle estimator; on by default):
     /// they show the flange's orientation, which a single point cannot (on the SO-101 the
     /// wrist roll's zero and the gripper's offset). They are only as good as
@@ -468,6 +473,7 @@ impl Default for HipsSection {
             work_volume_min_mm: None,
             work_volume_max_mm: None,
             preplan_in_work_volume: false,
+            preplan: "spread".into(),
             tag_corners: true,
         }
     }

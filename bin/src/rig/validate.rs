@@ -427,6 +427,7 @@ pub fn validate(rig: &Rig, path: &str) -> Result<(), RigError> {
         }
     }
     c.one_of("hips.estimator", &h.estimator, &["bundle", "camera"])?;
+    c.one_of("hips.preplan", &h.preplan, &["designed", "spread"])?;
     if let Err(e) = h.corrections.parse::<hips::estimate::Corrections>() {
         return Err(c.err(
             "hips.corrections",

@@ -27,6 +27,13 @@ fn a_bad_value_names_field_value_and_allowed() {
         "{s}"
     );
     assert!(s.contains("linear, constant, exponential"), "{s}");
+    let e = parse("[hips]\npreplan = \"optimal\"\n", "r.toml").unwrap_err();
+    let s = e.to_string();
+    assert!(
+        s.contains("hips.preplan") && s.contains("optimal") && s.contains("designed, spread"),
+        "{s}"
+    );
+    assert!(parse("[hips]\npreplan = \"designed\"\n", "r.toml").is_ok());
 }
 
 #[test]
