@@ -158,19 +158,15 @@ impl Exposure {
 }
 
 /// `v.round().clamp(0.0, 255.0) as u8` (half away from zero; NaN is 0) without the `round`
-/// library call, a tenth of a rendered study's time: clamped to [−1, 256] first (which changes
-/// no result), truncated, and the exact remainder decides.
+/// library call and without a branch on the remainder (with sensor noise it is random, and a
+/// mispredicted branch per pixel was a fifth of a rendered study's time): clamped to [−1, 256]
+/// first (which changes no result), truncated, and the exact remainder decides. Below zero
+/// every value clamps to 0 whichever way it rounds, so only a remainder ≥ ½ rounds up.
+#[inline]
 fn to_dn(v: f64) -> u8 {
     let c = v.clamp(-1.0, 256.0);
     let t = c as i64; // toward zero; NaN gives 0
-    let frac = c - t as f64;
-    let r = if frac >= 0.5 {
-        t + 1
-    } else if frac <= -0.5 {
-        t - 1
-    } else {
-        t
-    };
+    let r = t + i64::from(c - t as f64 >= 0.5);
     r.clamp(0, 255) as u8
 }
 
