@@ -187,6 +187,18 @@ pub trait FiducialTracker {
         image: &GrayImage,
         predicted_px: Option<Vector2<f64>>,
     ) -> Result<Option<Detection>, Self::Error>;
+
+    /// [`Self::find`] in both images of a stereo capture (left, right), each with its own
+    /// prediction; what the HIPS loop calls. The default searches the left image, then the
+    /// right; a tracker may search both at once.
+    fn find_pair(
+        &mut self,
+        images: [&GrayImage; 2],
+        predicted_px: [Option<Vector2<f64>>; 2],
+    ) -> [Result<Option<Detection>, Self::Error>; 2] {
+        let left = self.find(images[0], predicted_px[0]);
+        [left, self.find(images[1], predicted_px[1])]
+    }
 }
 
 #[cfg(test)]

@@ -176,12 +176,12 @@ impl<A: Arm, C: StereoCamera, T: FiducialTracker, K: Kinematics> HipsLoop<A, C, 
         let mut misses = [None, None];
         let mut detections = [None, None];
         let mut corners = [None, None];
-        for (k, image) in [&frame.left.image, &frame.right.image]
-            .into_iter()
-            .enumerate()
-        {
-            let predicted = self.models.as_ref().and_then(|m| m[k].project(&p).ok());
-            match self.tracker.find(image, predicted) {
+        let predicted = [0, 1].map(|k| self.models.as_ref().and_then(|m| m[k].project(&p).ok()));
+        let found = self
+            .tracker
+            .find_pair([&frame.left.image, &frame.right.image], predicted);
+        for (k, found) in found.into_iter().enumerate() {
+            match found {
                 Ok(Some(d)) if d.center.iter().all(|x| x.is_finite()) => {
                     pixels[k] = Some(self.centre_of(k, &d));
                     corners[k] = d

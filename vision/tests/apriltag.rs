@@ -673,3 +673,65 @@ fn the_crop_around_the_prediction_finds_what_the_whole_image_finds() {
         Err(VisionError::Ambiguous { count: 2, .. })
     ));
 }
+
+#[test]
+fn a_pair_is_found_at_once_as_find_finds_each_image() {
+    // Two different images (left, right), each with its own prediction: `find_pair`, which
+    // searches the right image on a second thread with its own detector, answers what `find`
+    // of a tracker that only ever sees that camera's images answers (each camera keeps its
+    // own last tag size, which decides the decimated whole-image search), and says per image
+    // what it searched.
+    let mut rng = ChaCha8Rng::seed_from_u64(33);
+    let config = AprilTagConfig {
+        follow_id: 7,
+        roi_half_size_px: 130,
+        ..AprilTagConfig::default()
+    };
+    let mut pair = AprilTagTracker::new(config.clone()).unwrap();
+    let mut single = [
+        AprilTagTracker::new(config.clone()).unwrap(),
+        AprilTagTracker::new(config).unwrap(),
+    ];
+    for round in 0..6 {
+        let mut images = Vec::new();
+        let mut centres = Vec::new();
+        for _ in 0..2 {
+            let c = Vector2::new(rng.gen_range(100.0..540.0), rng.gen_range(100.0..380.0));
+            let angle = rng.gen_range(-3.1..3.1);
+            let quad = random_quad(&mut rng, c, 50.0, angle, 3.0);
+            let mut canvas = Canvas::filled(640, 480, PLATE);
+            draw_tag(&mut canvas, TagFamily::Tag36h11, 7, quad, BLACK, WHITE, &[]);
+            canvas.blur(0.8);
+            images.push(canvas.to_gray(2.0, &mut rng));
+            centres.push(c);
+        }
+        // The right prediction misses on even rounds: that image falls back to the whole.
+        let predicted = [
+            Some(centres[0]),
+            Some(if round % 2 == 0 {
+                Vector2::new(640.0 - centres[1].x, 480.0 - centres[1].y)
+            } else {
+                centres[1]
+            }),
+        ];
+        let found = pair.find_pair([&images[0], &images[1]], predicted);
+        for (k, f) in found.into_iter().enumerate() {
+            let f = f.unwrap().expect("seen");
+            let s = single[k]
+                .find(&images[k], predicted[k])
+                .unwrap()
+                .expect("seen");
+            assert_eq!(f, s, "round {round}, image {k}: {f:?} vs {s:?}");
+            assert!(
+                (f.center - centres[k]).norm() < 4.0,
+                "round {round}, image {k}"
+            );
+        }
+        let [left, right] = pair.last_pair_stats();
+        assert!(left.searched_roi);
+        let far = (predicted[1].unwrap() - centres[1]).norm() > 200.0;
+        assert_eq!(right.searched_roi, !far, "round {round}");
+        // From the second round on, the right camera's fallback is the decimated search.
+        assert_eq!(right.located_decimated, far && round > 0, "round {round}");
+    }
+}

@@ -45,6 +45,34 @@ impl FiducialTracker for RigTracker {
             }
         })
     }
+
+    /// Each tracker's own `find_pair` (the AprilTag tracker searches both images at once); a
+    /// recorded one records the left answer, then the right, as `find` in turn would.
+    fn find_pair(
+        &mut self,
+        images: [&GrayImage; 2],
+        predicted_px: [Option<Vector2<f64>>; 2],
+    ) -> [Result<Option<Detection>, HardwareError>; 2] {
+        match self {
+            RigTracker::AprilTag(t) => erased(t.find_pair(images, predicted_px)),
+            RigTracker::Blob(t) => erased(t.find_pair(images, predicted_px)),
+            RigTracker::Oracle(t) => erased(t.find_pair(images, predicted_px)),
+            RigTracker::Recorded(t, r) => {
+                let found = t.find_pair(images, predicted_px);
+                for d in found.iter().flatten() {
+                    r.detection(d.as_ref());
+                }
+                found
+            }
+        }
+    }
+}
+
+/// Both answers of an inner tracker's `find_pair` with its error as the rig's.
+fn erased<E: Into<HardwareError>>(
+    found: [Result<Option<Detection>, E>; 2],
+) -> [Result<Option<Detection>, HardwareError>; 2] {
+    found.map(|f| f.map_err(Into::into))
 }
 
 /// The tracker a rig's `[fiducial]` asks for (the oracle's is made with the mock cameras).

@@ -219,6 +219,23 @@ impl Drop for LibDetector {
     }
 }
 
+/// One camera's search: the C detector, its reused image and what it last saw.
+struct Search {
+    config: AprilTagConfig,
+    lib: LibDetector,
+    /// Reused library image, reallocated only when the frame size changes.
+    buffer: Option<::apriltag::Image>,
+    stats: TagStats,
+    /// Longest side (px) of the followed tag when last found in this camera, 0 before.
+    last_side_px: f64,
+}
+
+// SAFETY: a `Search` owns its detector, the family that detector points to, and its image
+// buffer, none shared with another `Search`; the C library keeps no global mutable state
+// between detectors (each has its own worker pool). `find_pair` hands each of the two
+// searches to one thread for the length of a call, never one to two threads.
+unsafe impl Send for Search {}
+
 /// Finds AprilTags with the C library; follows one id for [`FiducialTracker`].
 ///
 /// Output pixels are in the project's convention (the library's +0.5 is removed). With
@@ -229,28 +246,93 @@ impl Drop for LibDetector {
 /// set `sigma_px` ≈ 0.8: the library's local threshold otherwise turns noise into many small
 /// clusters, which costs time.
 pub struct AprilTagTracker {
-    config: AprilTagConfig,
-    lib: LibDetector,
-    /// Reused library image, reallocated only when the frame size changes.
-    buffer: Option<::apriltag::Image>,
-    stats: TagStats,
-    /// Longest side (px) of the followed tag when last found, 0 before.
-    last_side_px: f64,
+    /// The left camera's search (also `find` and `detect_all`'s), then the right's.
+    sides: [Search; 2],
 }
 
 impl std::fmt::Debug for AprilTagTracker {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("AprilTagTracker")
-            .field("config", &self.config)
-            .field("stats", &self.stats)
+            .field("config", &self.sides[0].config)
+            .field("stats", &[&self.sides[0].stats, &self.sides[1].stats])
             .finish_non_exhaustive()
     }
 }
 
 impl AprilTagTracker {
-    /// A tracker with these settings (validated).
+    /// A tracker with these settings (validated): one C detector per camera.
     pub fn new(config: AprilTagConfig) -> Result<Self, VisionError> {
         config.validate()?;
+        Ok(Self {
+            sides: [Search::new(config.clone())?, Search::new(config)?],
+        })
+    }
+
+    /// The settings in use.
+    pub fn config(&self) -> &AprilTagConfig {
+        &self.sides[0].config
+    }
+
+    /// What the last call of [`AprilTagTracker::detect_all`] or `find` saw (in `find_pair`,
+    /// the left image's search).
+    pub fn last_stats(&self) -> &TagStats {
+        &self.sides[0].stats
+    }
+
+    /// What the last `find_pair` saw in the left and the right image.
+    pub fn last_pair_stats(&self) -> [&TagStats; 2] {
+        [&self.sides[0].stats, &self.sides[1].stats]
+    }
+
+    /// Every accepted tag in `image` (any id), in the project's pixel convention. Rejections
+    /// are logged at debug level and recorded in [`AprilTagTracker::last_stats`].
+    pub fn detect_all(&mut self, image: &GrayImage) -> Result<Vec<Detection>, VisionError> {
+        self.sides[0].detect_all(image)
+    }
+}
+
+impl FiducialTracker for AprilTagTracker {
+    type Error = VisionError;
+
+    /// The followed tag (`follow_id`), `None` when it is not seen with enough confidence,
+    /// [`VisionError::Ambiguous`] when it is seen twice. With
+    /// [`AprilTagConfig::roi_half_size_px`] > 0 and a prediction inside the image, the crop
+    /// around `predicted_px` is searched first; then the whole image, decimated first when the
+    /// last tag was large enough ([`AprilTagConfig::locate_decimation`]). Inside the crop, and
+    /// in the decimated search, a second tag with the followed id is ambiguous only if seen.
+    fn find(
+        &mut self,
+        image: &GrayImage,
+        predicted_px: Option<Vector2<f64>>,
+    ) -> Result<Option<Detection>, Self::Error> {
+        self.sides[0].find(image, predicted_px)
+    }
+
+    /// `find` in both images at once, the right image's search on a second thread with its
+    /// own detector: each camera's search keeps its own last tag size (which decides the
+    /// decimated whole-image search).
+    fn find_pair(
+        &mut self,
+        images: [&GrayImage; 2],
+        predicted_px: [Option<Vector2<f64>>; 2],
+    ) -> [Result<Option<Detection>, Self::Error>; 2] {
+        let [left, right] = &mut self.sides;
+        std::thread::scope(|scope| {
+            let other = scope.spawn(|| right.find(images[1], predicted_px[1]));
+            let first = left.find(images[0], predicted_px[0]);
+            let second = other.join().unwrap_or_else(|_| {
+                Err(VisionError::Library {
+                    call: "apriltag_detector_detect (right image thread)",
+                })
+            });
+            [first, second]
+        })
+    }
+}
+
+impl Search {
+    /// One camera's search with these (validated) settings.
+    fn new(config: AprilTagConfig) -> Result<Self, VisionError> {
         let family = config.family.create_raw()?;
         // SAFETY: `apriltag_detector_create` returns a calloc'ed detector or NULL (checked).
         let ptr = unsafe { sys::apriltag_detector_create() };
@@ -274,7 +356,7 @@ impl AprilTagTracker {
         detector.set_refine_edges(config.refine_edges);
         detector.set_sigma(config.sigma_px);
         detector.set_shapening(config.decode_sharpening);
-        Ok(AprilTagTracker {
+        Ok(Search {
             config,
             lib: LibDetector {
                 detector: ManuallyDrop::new(detector),
@@ -284,16 +366,6 @@ impl AprilTagTracker {
             stats: TagStats::default(),
             last_side_px: 0.0,
         })
-    }
-
-    /// The settings in use.
-    pub fn config(&self) -> &AprilTagConfig {
-        &self.config
-    }
-
-    /// What the last call of [`AprilTagTracker::detect_all`] or `find` saw.
-    pub fn last_stats(&self) -> &TagStats {
-        &self.stats
     }
 
     /// Copy the region `roi` of `image` into the reused library buffer (allocating only on a
@@ -351,9 +423,8 @@ impl AprilTagTracker {
         Ok(())
     }
 
-    /// Every accepted tag in `image` (any id), in the project's pixel convention. Rejections
-    /// are logged at debug level and recorded in [`AprilTagTracker::last_stats`].
-    pub fn detect_all(&mut self, image: &GrayImage) -> Result<Vec<Detection>, VisionError> {
+    /// Every accepted tag in `image` (any id), in the project's pixel convention.
+    fn detect_all(&mut self, image: &GrayImage) -> Result<Vec<Detection>, VisionError> {
         let whole = Region::whole(image);
         self.detect_in(image, whole)
     }
@@ -421,20 +492,13 @@ impl AprilTagTracker {
     }
 }
 
-impl FiducialTracker for AprilTagTracker {
-    type Error = VisionError;
-
-    /// The followed tag (`follow_id`), `None` when it is not seen with enough confidence,
-    /// [`VisionError::Ambiguous`] when it is seen twice. With
-    /// [`AprilTagConfig::roi_half_size_px`] > 0 and a prediction inside the image, the crop
-    /// around `predicted_px` is searched first; then the whole image, decimated first when the
-    /// last tag was large enough ([`AprilTagConfig::locate_decimation`]). Inside the crop, and
-    /// in the decimated search, a second tag with the followed id is ambiguous only if seen.
+impl Search {
+    /// [`FiducialTracker::find`] of [`AprilTagTracker`] in this camera.
     fn find(
         &mut self,
         image: &GrayImage,
         predicted_px: Option<Vector2<f64>>,
-    ) -> Result<Option<Detection>, Self::Error> {
+    ) -> Result<Option<Detection>, VisionError> {
         let crop =
             predicted_px.and_then(|p| Region::around(image, p, self.config.roi_half_size_px));
         let found = match crop
@@ -453,9 +517,7 @@ impl FiducialTracker for AprilTagTracker {
         }
         Ok(found)
     }
-}
 
-impl AprilTagTracker {
     /// The followed tag found once in `roi` and whole in it ([`Region::holds_whole`]).
     fn whole_in(
         &mut self,
