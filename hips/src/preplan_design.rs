@@ -21,9 +21,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::{CameraModel, ModelParams};
 use crate::error::{HipsError, Result};
-use crate::estimate::{bundle_fit, BundleOptions, Observation};
+use crate::estimate::bundle::start_jacobian;
+use crate::estimate::{BundleOptions, Observation};
 use crate::kinematics::Chain;
 use crate::planner::Kinematics;
+use crate::uncertainty::triangulation_sensitivity_of;
 
 /// How a preplan's poses are chosen from the reachable, visible candidates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -109,65 +111,17 @@ pub const MAX_DESIGN_CANDIDATES: usize = 2000;
 /// The ridge's share of the mean candidate's information (dimensionless).
 const RIDGE: f64 = 1e-3;
 
-/// The rows of one noise-free observation of the fiducial at `q`: both pixels (4 rows) against
-/// the cameras' parameters and the corrections `kin_idx`.
-fn pose_rows(
-    chain: &Chain,
-    cams: &[ModelParams; 2],
-    kin_idx: &[usize],
-    q: &[f64],
-) -> Result<DMatrix<f64>> {
-    let n_cam = [cams[0].len(), cams[1].len()];
-    let koff = n_cam[0] + n_cam[1];
-    let mut j = DMatrix::zeros(4, koff + kin_idx.len());
-    let (p, h) = chain.fk_param_jacobian(q)?;
-    for (k, cam) in cams.iter().enumerate() {
-        let col = if k == 0 { 0 } else { n_cam[0] };
-        let (_, jp) = cam.project_with_jacobians_into(&p, 1.0, &mut j, 2 * k, col)?;
-        for (c, &i) in kin_idx.iter().enumerate() {
-            let d = jp * h.column(i);
-            j[(2 * k, koff + c)] = d[0];
-            j[(2 * k + 1, koff + c)] = d[1];
-        }
-    }
-    Ok(j)
-}
-
-/// a_P (3 × parameters): the placement error at `work` for a parameter error.
+/// a_P (3 × parameters): the placement error at `work` for a parameter error, the
+/// triangulation's response to the cameras' parameters less the corrected chain's at the work
+/// point's joints ([`crate::uncertainty::predict_placement_uncertainty`]).
 fn placement_rows(
     chain: &Chain,
     cams: &[ModelParams; 2],
     kin_idx: &[usize],
     work: &WorkPoint,
 ) -> Result<DMatrix<f64>> {
-    let n_cam = [cams[0].len(), cams[1].len()];
-    let nc = n_cam[0] + n_cam[1];
-    let mut jp = DMatrix::<f64>::zeros(4, 3);
-    let mut dpi = DMatrix::<f64>::zeros(4, nc);
-    for k in 0..2 {
-        let col = if k == 0 { 0 } else { n_cam[0] };
-        let mut rows = DMatrix::zeros(2, nc);
-        let (_, dp) = cams[k].project_with_jacobians_into(&work.point_m, 1.0, &mut rows, 0, col)?;
-        for r in 0..2 {
-            for c in 0..3 {
-                jp[(2 * k + r, c)] = dp[(r, c)];
-            }
-            for c in 0..nc {
-                dpi[(2 * k + r, c)] = rows[(r, c)];
-            }
-        }
-    }
-    let jtj_inv =
-        (jp.transpose() * &jp)
-            .try_inverse()
-            .ok_or_else(|| HipsError::DegenerateData {
-                reason: format!(
-                    "preplan design: the cameras' rays at work point ({:.3}, {:.3}, {:.3}) m are \
-                 parallel",
-                    work.point_m[0], work.point_m[1], work.point_m[2]
-                ),
-            })?;
-    let g = -(&jtj_inv * jp.transpose() * dpi);
+    let (_, g) = triangulation_sensitivity_of(&work.point_m, [&cams[0], &cams[1]])?;
+    let nc = g.ncols();
     let (_, h) = chain.fk_param_jacobian(&work.joints_rad)?;
     let mut a = DMatrix::zeros(3, nc + kin_idx.len());
     a.columns_mut(0, nc).copy_from(&g);
@@ -227,17 +181,13 @@ impl Design {
             tag_corners: false,
             ..options.clone()
         };
-        let kin_idx = bundle_fit(chain, &observations, models, &centres)?.kinematic_indices;
+        // The bundle's own rows: 4 per candidate (left u, v, right u, v), in order.
+        let (rows, kin_idx) = start_jacobian(chain, &observations, models, &centres)?;
         let cams = [
             ModelParams::new(models[0], options.spec)?,
             ModelParams::new(models[1], options.spec)?,
         ];
-        let n = cams[0].len() + cams[1].len() + kin_idx.len();
-        let mut rows = DMatrix::zeros(4 * candidates.len(), n);
-        for (i, q) in candidates.iter().enumerate() {
-            rows.rows_mut(4 * i, 4)
-                .copy_from(&pose_rows(chain, &cams, &kin_idx, q)?);
-        }
+        let n = rows.ncols();
         let mut a = DMatrix::<f64>::zeros(n, n);
         for w in work {
             let ap = placement_rows(chain, &cams, &kin_idx, w)?;

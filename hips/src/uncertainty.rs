@@ -11,8 +11,8 @@
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::camera::ModelParams;
 use crate::error::{HipsError, Result};
-use crate::estimate::problem::ParamModel;
 use crate::estimate::{BundleResult, FitResult};
 
 /// A 3-D target's predicted covariance and the positioning precision it implies.
@@ -69,32 +69,43 @@ fn triangulation_sensitivity(
     point: &Vector3<f64>,
     fits: [&FitResult; 2],
 ) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
-    let counts = [fits[0].covariance.nrows(), fits[1].covariance.nrows()];
-    let mut j = DMatrix::<f64>::zeros(4, 3);
-    let mut dpi_dtheta = DMatrix::<f64>::zeros(4, counts[0] + counts[1]);
-    let mut off = 0;
-    for (k, fit) in fits.iter().enumerate() {
-        let (_, jp) = fit.model.project_with_jacobian(point)?;
-        let (_, jt) = fit.params()?.project_with_param_jacobian(point)?;
-        if jt.ncols() != counts[k] {
+    let params = [fits[0].params()?, fits[1].params()?];
+    for (k, (fit, p)) in fits.iter().zip(&params).enumerate() {
+        if p.len() != fit.covariance.nrows() {
             return Err(HipsError::InvalidModel {
                 reason: format!(
                     "camera {k}: {} parameters but a {}×{} covariance",
-                    jt.ncols(),
-                    counts[k],
-                    counts[k]
+                    p.len(),
+                    fit.covariance.nrows(),
+                    fit.covariance.nrows()
                 ),
             });
         }
+    }
+    triangulation_sensitivity_of(point, [&params[0], &params[1]])
+}
+
+/// [`triangulation_sensitivity`] for the cameras' parametrisations `params` (left, right) at
+/// their current values: `(JᵀJ)⁻¹` and G, the columns of `params[0]` first. Also what the
+/// preplan design ([`crate::preplan_design`]) predicts a placement's error with.
+pub(crate) fn triangulation_sensitivity_of(
+    point: &Vector3<f64>,
+    params: [&ModelParams; 2],
+) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    let counts = [params[0].len(), params[1].len()];
+    let mut j = DMatrix::<f64>::zeros(4, 3);
+    let mut dpi_dtheta = DMatrix::<f64>::zeros(4, counts[0] + counts[1]);
+    let mut rows = DMatrix::<f64>::zeros(2, counts[0] + counts[1]);
+    for (k, p) in params.iter().enumerate() {
+        let col = if k == 0 { 0 } else { counts[0] };
+        rows.fill(0.0);
+        let (_, jp) = p.project_with_jacobians_into(point, 1.0, &mut rows, 0, col)?;
         for r in 0..2 {
             for c in 0..3 {
                 j[(2 * k + r, c)] = jp[(r, c)];
             }
-            for c in 0..counts[k] {
-                dpi_dtheta[(2 * k + r, off + c)] = jt[(r, c)];
-            }
         }
-        off += counts[k];
+        dpi_dtheta.rows_mut(2 * k, 2).copy_from(&rows);
     }
     let jtj_inv = (j.transpose() * &j)
         .try_inverse()

@@ -24,7 +24,7 @@ use crate::estimate::corrections::{Corrections, DroppedCorrection};
 use crate::estimate::normal_lm::{minimise_normal, NormalProblem, StartError};
 use crate::estimate::observation::Observation;
 use crate::estimate::problem::LmSettings;
-use crate::estimate::rank::{scaled_condition, scaled_svd};
+use crate::estimate::rank::scaled_condition;
 use crate::estimate::static_fit::FitResult;
 use crate::estimate::tag_corners::{corner_rows, match_corners, CornerFit, CornerMatch};
 use crate::kinematics::{Chain, Perturbation};
@@ -349,85 +349,7 @@ pub fn bundle_fit(
     start: [&CameraModel; 2],
     options: &BundleOptions,
 ) -> Result<BundleResult> {
-    check_observations(chain, observations)?;
-    let cams = [
-        ModelParams::new(start[0], options.spec)?,
-        ModelParams::new(start[1], options.spec)?,
-    ];
-    let n_cam = [cams[0].len(), cams[1].len()];
-    let models = [cams[0].model(), cams[1].model()];
-    let mut x0: Vec<f64> = cams[0].values().iter().copied().collect();
-    x0.extend(cams[1].values().iter());
-    let n_kin = chain.param_count();
-    let corners = match_corners(chain, &models, observations, options.tag_corners);
-    let problem = BundleProblem {
-        chain,
-        obs: observations,
-        cams,
-        models,
-        kin_idx: (0..n_kin).collect(),
-        n_cam,
-        x: padded(&x0, n_kin),
-        corners,
-    };
-    let (_, j_all) = problem.evaluate(true)?;
-    let names = chain.param_names();
-    let cam_cols = n_cam[0] + n_cam[1];
-    // Rank selection of the kinematic columns.
-    let candidates: Vec<usize> = match &options.kinematics {
-        KinematicSelection::Auto => (0..n_kin).collect(),
-        KinematicSelection::Candidates(c) | KinematicSelection::Exactly(c) => c.clone(),
-    };
-    if let Some(&bad) = candidates.iter().find(|&&i| i >= n_kin) {
-        return Err(HipsError::InvalidSetting {
-            what: "bundle kinematic parameter index".into(),
-            reason: format!("{bad} ≥ {n_kin} parameters of chain `{}`", chain.name()),
-        });
-    }
-    let mut cols: Vec<usize> = (0..cam_cols).collect();
-    let base = j_all.select_columns(&cols);
-    let (smin, smax, dir) = scaled_svd(&base);
-    if smin <= options.rank_tolerance * smax {
-        let worst = dir.iamax();
-        return Err(HipsError::DegenerateData {
-            reason: format!(
-                "bundle fit: the cameras' parameters alone are not determined (scaled singular \
-                 values {smin:.3e} / {smax:.3e}, column {worst})"
-            ),
-        });
-    }
-    let mut kin_idx = Vec::new();
-    let mut dropped = Vec::new();
-    for &i in &candidates {
-        if kin_idx.contains(&i) {
-            continue;
-        }
-        cols.push(cam_cols + i);
-        let (smin, smax, _) = scaled_svd(&j_all.select_columns(&cols));
-        if smin > options.rank_tolerance * smax {
-            kin_idx.push(i);
-        } else {
-            cols.pop();
-            if matches!(options.kinematics, KinematicSelection::Exactly(_)) {
-                return Err(HipsError::DegenerateData {
-                    reason: format!(
-                        "bundle fit: kinematic parameter `{}` is not identifiable with the \
-                         cameras' parameters and the others chosen",
-                        names[i]
-                    ),
-                });
-            }
-            dropped.push(DroppedCorrection {
-                name: names[i].clone(),
-                reason: format!(
-                    "not identifiable from these observations with the cameras' parameters \
-                     and the corrections kept before it (scaled singular values {smin:.2e} / \
-                     {smax:.2e} ≤ tolerance {:.0e})",
-                    options.rank_tolerance
-                ),
-            });
-        }
-    }
+    let (kin_idx, dropped) = select_corrections(chain, observations, start, options)?;
     let zero = DVector::zeros(kin_idx.len());
     solve(chain, observations, start, kin_idx, &zero, dropped, options)
 }
@@ -608,6 +530,11 @@ fn solve(
         fits: [fits[0].clone(), fits[1].clone()],
     })
 }
+
+#[path = "bundle_start.rs"]
+mod start;
+use start::select_corrections;
+pub(crate) use start::start_jacobian;
 
 #[cfg(test)]
 #[path = "bundle_tests.rs"]
