@@ -278,6 +278,16 @@ fn designed_preplan(
         Vector3::from(design.volume_m.1),
     );
     let work = reachable_work_points(kinematics, &box_grid(&lo, &hi, design.grid), seed);
+    if work.is_empty() {
+        bail!(
+            "[hips] preplan = \"designed\": the nominal IK reaches no point of the work volume \
+             {:?}–{:?} m (its {:?} grid; set [hips] work_volume_min_mm/max_mm where the arm \
+             works, or preplan = \"spread\")",
+            design.volume_m.0,
+            design.volume_m.1,
+            design.grid
+        );
+    }
     let settings = LoopSettings {
         fit: FitOptions::default().with_fit_set(fit_set(&design.fit).context("hips.fit")?),
         corrections: design.corrections.parse().context("hips.corrections")?,

@@ -127,3 +127,30 @@ fn a_designed_plan_predicts_a_smaller_placement_error_and_stays_in_the_box() {
     let old: PlanSettings = serde_json::from_str(&old).unwrap();
     assert_eq!(old.design, None);
 }
+
+#[test]
+fn a_design_for_a_volume_the_arm_cannot_reach_is_refused_naming_the_setting() {
+    let loaded = default_mock_rig().unwrap();
+    let kinematics = nominal_kinematics(&loaded).unwrap();
+    let nominal = nominal_models(&loaded).unwrap();
+    let rig = &loaded.rig;
+    let safety = SafetySettings {
+        workspace_min_m: Vector3::from(rig.safety.workspace_min_mm) / 1000.0,
+        workspace_max_m: Vector3::from(rig.safety.workspace_max_mm) / 1000.0,
+        max_joint_speed_rad_s: 1.0,
+        torque_off_on_exit: false,
+    };
+    let far = PlanDesign {
+        volume_m: ([3.0, 3.0, 0.1], [3.5, 3.5, 0.3]),
+        grid: DESIGN_GRID,
+        fit: "all".into(),
+        corrections: "lengths+offsets".into(),
+    };
+    let settings = plan_settings(true, 40, 4000, 0.04).with_design(Some(far));
+    let e = make_plan(&kinematics, &nominal, &safety, &settings, None).unwrap_err();
+    let s = format!("{e:#}");
+    assert!(
+        s.contains("reaches no point") && s.contains("work_volume_min_mm"),
+        "{s}"
+    );
+}
