@@ -1,11 +1,10 @@
 use super::*;
-use crate::estimate::{bundle_fit, BundleOptions, Observation};
+use crate::estimate::{bundle_fit, BundleOptions};
 use crate::kinematics::Chain;
 use crate::target::triangulate_pixel;
-use crate::testutil::{left_truth, right_truth, visible_poses};
+use crate::testutil::{left_truth, noisy_stereo_observations, right_truth, visible_poses};
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
 
 /// The paper arm, its Table 1 cameras, 300 visible candidate poses and 12 work points (the
 /// fiducial at other visible poses, with those joints).
@@ -79,28 +78,10 @@ fn the_designed_preplan_predicts_less_than_any_forty_and_the_bundle_spreads_as_p
     // Noisy observations of the designed poses, bundle-fitted: the tool's error at each work
     // point, triangulated target less the corrected chain's fiducial at its joints.
     let sigma_px = 0.5;
-    let noise = Normal::new(0.0, sigma_px).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let (runs, mut sum2) = (30, 0.0);
     for _ in 0..runs {
-        let obs: Vec<Observation> = poses
-            .iter()
-            .map(|q| {
-                let p = chain.fiducial_position(q).unwrap();
-                let mut px = |k: usize| {
-                    let mut x = cams[k].project(&p).unwrap();
-                    x.x += noise.sample(&mut rng);
-                    x.y += noise.sample(&mut rng);
-                    Some(x)
-                };
-                Observation {
-                    joints: q.clone(),
-                    pixels: [px(0), px(1)],
-                    misses: [None, None],
-                    corners: [None, None],
-                }
-            })
-            .collect();
+        let obs = noisy_stereo_observations(&chain, &cams, &poses, sigma_px, &mut rng);
         let b = bundle_fit(&chain, &obs, models, &options).unwrap();
         for w in &work {
             let cue = [

@@ -129,3 +129,35 @@ pub fn visible_poses_from<R: Rng>(rng: &mut R, truth: &Chain, n: usize) -> Vec<V
     }
     out
 }
+
+/// Stereo observations of `truth`'s fiducial at `poses` (rad) by `cams` (left, right), each
+/// pixel with iid Gaussian noise of `sigma_px` on u and on v drawn from `rng` (left u, v,
+/// then right), in pose order.
+pub fn noisy_stereo_observations<R: Rng>(
+    truth: &Chain,
+    cams: &[CameraModel; 2],
+    poses: &[Vec<f64>],
+    sigma_px: f64,
+    rng: &mut R,
+) -> Vec<crate::estimate::Observation> {
+    let noise = Normal::new(0.0, sigma_px).unwrap();
+    poses
+        .iter()
+        .map(|q| {
+            let p = truth.fiducial_position(q).unwrap();
+            let mut px = |k: usize| {
+                let mut x = cams[k].project(&p).unwrap();
+                x.x += noise.sample(rng);
+                x.y += noise.sample(rng);
+                Some(x)
+            };
+            let pixels = [px(0), px(1)];
+            crate::estimate::Observation {
+                joints: q.clone(),
+                pixels,
+                misses: [None, None],
+                corners: [None, None],
+            }
+        })
+        .collect()
+}

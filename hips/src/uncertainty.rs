@@ -276,13 +276,12 @@ mod monte_carlo {
 #[cfg(test)]
 mod placement {
     use super::*;
-    use crate::estimate::{bundle_fit, BundleOptions, Observation};
+    use crate::estimate::{bundle_fit, BundleOptions};
     use crate::kinematics::{Chain, PAPER_ARM_TRUTH_LENGTHS_M};
     use crate::target::triangulate_pixel;
-    use crate::testutil::{left_truth, right_truth};
+    use crate::testutil::{left_truth, noisy_stereo_observations, right_truth};
     use rand_chacha::rand_core::SeedableRng;
     use rand_chacha::ChaCha8Rng;
-    use rand_distr::{Distribution, Normal};
 
     /// The tool's error after a bundle fit, e ≈ T̂ − FK_corrected(q0) for a target at the
     /// truth fiducial of `q0` (the IK then moves by what separates the two), spreads as
@@ -297,28 +296,10 @@ mod placement {
         let q0 = poses[7].clone();
         let p0 = truth.fiducial_position(&q0).unwrap();
         let cue = [cams[0].project(&p0).unwrap(), cams[1].project(&p0).unwrap()];
-        let noise = Normal::new(0.0, 0.5).unwrap();
         let runs = 40;
         let (mut errors, mut predicted, mut camera_only) = (Vec::new(), Matrix3::zeros(), 0.0);
         for _ in 0..runs {
-            let obs: Vec<Observation> = poses
-                .iter()
-                .map(|q| {
-                    let p = truth.fiducial_position(q).unwrap();
-                    let mut px = |k: usize| {
-                        let mut x = cams[k].project(&p).unwrap();
-                        x.x += noise.sample(&mut rng);
-                        x.y += noise.sample(&mut rng);
-                        Some(x)
-                    };
-                    Observation {
-                        joints: q.clone(),
-                        pixels: [px(0), px(1)],
-                        misses: [None, None],
-                        corners: [None, None],
-                    }
-                })
-                .collect();
+            let obs = noisy_stereo_observations(&truth, &cams, &poses, 0.5, &mut rng);
             let b = bundle_fit(
                 &nominal,
                 &obs,

@@ -2,6 +2,16 @@ use super::*;
 use crate::app::mock_rig::default_mock_rig;
 use crate::app::rig_settings::{nominal_kinematics, nominal_models};
 
+/// The rig's `[safety]` box in SI (1 rad/s).
+fn box_of(rig: &Rig) -> SafetySettings {
+    SafetySettings {
+        workspace_min_m: Vector3::from(rig.safety.workspace_min_mm) / 1000.0,
+        workspace_max_m: Vector3::from(rig.safety.workspace_max_mm) / 1000.0,
+        max_joint_speed_rad_s: 1.0,
+        torque_off_on_exit: false,
+    }
+}
+
 fn pose(q: f64) -> PlannedPose {
     (vec![q], [Vector2::zeros(); 2])
 }
@@ -35,12 +45,7 @@ fn every_pose_and_every_move_of_the_mock_rigs_plan_stays_in_the_box() {
     let kinematics = nominal_kinematics(&loaded).unwrap();
     let nominal = nominal_models(&loaded).unwrap();
     let rig = &loaded.rig;
-    let safety = SafetySettings {
-        workspace_min_m: Vector3::from(rig.safety.workspace_min_mm) / 1000.0,
-        workspace_max_m: Vector3::from(rig.safety.workspace_max_mm) / 1000.0,
-        max_joint_speed_rad_s: 1.0,
-        torque_off_on_exit: false,
-    };
+    let safety = box_of(rig);
     let settings = plan_settings(true, 40, 4000, 0.04);
     let poses = make_plan(&kinematics, &nominal, &safety, &settings, None).unwrap();
     assert_eq!(poses.len(), 40);
@@ -59,12 +64,7 @@ fn a_designed_plan_predicts_a_smaller_placement_error_and_stays_in_the_box() {
     let nominal = nominal_models(&loaded).unwrap();
     let mut rig = loaded.rig.clone();
     rig.hips.preplan = "designed".into();
-    let safety = SafetySettings {
-        workspace_min_m: Vector3::from(rig.safety.workspace_min_mm) / 1000.0,
-        workspace_max_m: Vector3::from(rig.safety.workspace_max_mm) / 1000.0,
-        max_joint_speed_rad_s: 1.0,
-        torque_off_on_exit: false,
-    };
+    let safety = box_of(&rig);
     let start = [0.0, -0.3, 1.2, 0.3];
     let spread = plan_settings(true, 40, 20_000, 0.04);
     let design = rig_design(&rig, &kinematics).expect("preplan = designed");
@@ -134,12 +134,7 @@ fn a_design_for_a_volume_the_arm_cannot_reach_is_refused_naming_the_setting() {
     let kinematics = nominal_kinematics(&loaded).unwrap();
     let nominal = nominal_models(&loaded).unwrap();
     let rig = &loaded.rig;
-    let safety = SafetySettings {
-        workspace_min_m: Vector3::from(rig.safety.workspace_min_mm) / 1000.0,
-        workspace_max_m: Vector3::from(rig.safety.workspace_max_mm) / 1000.0,
-        max_joint_speed_rad_s: 1.0,
-        torque_off_on_exit: false,
-    };
+    let safety = box_of(rig);
     let far = PlanDesign {
         volume_m: ([3.0, 3.0, 0.1], [3.5, 3.5, 0.3]),
         grid: DESIGN_GRID,
