@@ -240,6 +240,23 @@ impl Design {
         self.a.component_mul(sigma).sum()
     }
 
+    /// The predicted RMS placement error over the work points of the bundle fit of `set`, per
+    /// pixel of noise (mm/px), without the ridge.
+    fn placement_rms_mm_per_px(&self, set: &[usize]) -> Result<f64> {
+        let sigma = self.covariance_with(set, false)?;
+        Ok((self.criterion(&sigma) / self.work as f64).sqrt() * 1e3)
+    }
+
+    /// The candidate outside `chosen` whose addition to Σ lowers tr(A Σ) most, and by how
+    /// much; `None` when every candidate is chosen.
+    fn best_addition(&self, sigma: &DMatrix<f64>, chosen: &[usize]) -> Option<(usize, f64)> {
+        let gains = self.gains(sigma);
+        (0..gains.len())
+            .filter(|i| !chosen.contains(i))
+            .max_by(|a, b| gains[*a].total_cmp(&gains[*b]))
+            .map(|i| (i, gains[i]))
+    }
+
     /// For every candidate, how much adding it lowers tr(A Σ):
     /// tr((I + J Σ Jᵀ)⁻¹ J Σ A Σ Jᵀ) (Woodbury).
     fn gains(&self, sigma: &DMatrix<f64>) -> Vec<f64> {
@@ -260,8 +277,9 @@ impl Design {
 /// Choose `poses` of the `candidates` (joints, rad; each visible in both nominal images) for
 /// the smallest predicted mean placement variance over `work` (module docs): greedily, then
 /// exchanging a chosen pose for a better candidate while that helps (at most `EXCHANGES`
-/// passes). Of more than [`MAX_DESIGN_CANDIDATES`] candidates every k-th is considered. Errors: fewer candidates than poses, no work point, a candidate the nominal models
-/// cannot project, parameters no candidate determines.
+/// passes). Of more than [`MAX_DESIGN_CANDIDATES`] candidates every k-th is considered.
+/// Errors: fewer candidates than poses, no work point, a candidate the nominal models cannot
+/// project, parameters no candidate determines.
 pub fn design_preplan(
     chain: &Chain,
     models: [&CameraModel; 2],
@@ -295,11 +313,9 @@ pub fn design_preplan(
     let mut chosen: Vec<usize> = Vec::with_capacity(poses);
     let mut sigma = design.covariance(&chosen)?;
     while chosen.len() < poses {
-        let gains = design.gains(&sigma);
-        let best = (0..gains.len())
-            .filter(|i| !chosen.contains(i))
-            .max_by(|a, b| gains[*a].total_cmp(&gains[*b]));
-        let Some(best) = best else { break };
+        let Some((best, _)) = design.best_addition(&sigma, &chosen) else {
+            break;
+        };
         chosen.push(best);
         sigma = design.covariance(&chosen)?;
     }
@@ -310,12 +326,10 @@ pub fn design_preplan(
             let mut rest = chosen.clone();
             rest.remove(k);
             let without = design.covariance(&rest)?;
-            let gains = design.gains(&without);
-            let best = (0..gains.len())
-                .filter(|i| !chosen.contains(i))
-                .max_by(|a, b| gains[*a].total_cmp(&gains[*b]));
-            let Some(best) = best else { continue };
-            if design.criterion(&without) - gains[best] < current * (1.0 - 1e-6) {
+            let Some((best, gain)) = design.best_addition(&without, &chosen) else {
+                continue;
+            };
+            if design.criterion(&without) - gain < current * (1.0 - 1e-6) {
                 chosen[k] = best;
                 sigma = design.covariance(&chosen)?;
                 improved = true;
@@ -325,9 +339,8 @@ pub fn design_preplan(
             break;
         }
     }
-    let sigma = design.covariance_with(&chosen, false)?;
     Ok(PreplanDesign {
-        placement_rms_mm_per_px: (design.criterion(&sigma) / design.work as f64).sqrt() * 1e3,
+        placement_rms_mm_per_px: design.placement_rms_mm_per_px(&chosen)?,
         chosen: chosen.into_iter().map(|k| considered[k]).collect(),
     })
 }
@@ -344,8 +357,7 @@ pub fn predicted_placement_rms_mm_per_px(
 ) -> Result<f64> {
     let design = Design::new(chain, models, options, poses, work)?;
     let all: Vec<usize> = (0..poses.len()).collect();
-    let sigma = design.covariance_with(&all, false)?;
-    Ok((design.criterion(&sigma) / design.work as f64).sqrt() * 1e3)
+    design.placement_rms_mm_per_px(&all)
 }
 
 /// Exchange passes after the greedy choice.
